@@ -1,0 +1,19 @@
+# hammerstudy top-level configuration. Every group option is a YAML file in the
+# group's folder; the values carry their source in a comment.
+defaults:
+  - config_schema
+  - tool: bosch_11313evs
+  - hav: adewusi_6dof_p75
+  - glove: none
+  - workpiece: energy_dissipator
+  - solver: dopri5
+  - _self_
+
+hydra:
+  run:
+    dir: outputs/runs/${now:%Y-%m-%d}/${now:%H-%M-%S}
+  sweep:
+    dir: outputs/multirun/${now:%Y-%m-%d}/${now:%H-%M-%S}
+    subdir: ${hydra.job.num}
+  job:
+    chdir: false

@@ -1,0 +1,149 @@
+"""From a composed configuration to model dataclasses, and ``simulate``.
+
+The boundary between Hydra and the model: :func:`build_case` validates every ranged
+field (:func:`hammerstudy.app.schema.validate`) and hands on frozen dataclasses;
+nothing below this module sees OmegaConf.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from omegaconf import DictConfig, OmegaConf
+
+from .. import __version__
+from ..models.hammer import ToolParameters, WorkpieceParameters
+from ..models.hand_arm import HandArmModel, build_hand_arm
+from ..study.simulate import (
+    InitialState,
+    SimulationResult,
+    SimulationSettings,
+    run,
+)
+from .build_hand_arm import _check_option, glove_parameters, hand_arm_parameters
+from .compose import CONF_DIR, compose
+from .schema import validate
+
+__all__ = ["Case", "build_case", "run_case", "simulate", "config_hash", "continuation_state"]
+
+#: Override prefixes that a continuation's nominal run keeps (hand, glove, solver);
+#: tool and workpiece changes are what the continuation moves away from.
+_NOMINAL_KEEPS = ("hav", "glove", "solver", "sim.", "+sim.", "~sim.")
+
+
+@dataclass(frozen=True)
+class Case:
+    """Everything one run needs, as plain dataclasses, plus its resolved config."""
+
+    tool: ToolParameters
+    workpiece: WorkpieceParameters
+    hand: HandArmModel
+    settings: SimulationSettings
+    config: dict
+    config_hash: str
+
+
+def _plain(schema_object, prefix: str) -> dict:
+    validate(schema_object, prefix)
+    values = dataclasses.asdict(schema_object)
+    values.pop("source", None)
+    return values
+
+
+def config_hash(config: dict) -> str:
+    """SHA-256 (first 16 hex digits) of the resolved config and the package version."""
+    text = json.dumps({"config": config, "version": __version__}, sort_keys=True, default=str)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def build_case(cfg: DictConfig) -> Case:
+    """Convert a composed configuration into a validated :class:`Case`."""
+    obj = OmegaConf.to_object(cfg)
+    tool = ToolParameters(**_plain(obj.tool, "tool"))
+    workpiece = WorkpieceParameters(**_plain(obj.workpiece, "workpiece"))
+    settings = SimulationSettings(**_plain(obj.sim, "sim"))
+    hand = build_hand_arm(hand_arm_parameters(obj.hav), glove_parameters(obj.glove))
+    config = OmegaConf.to_container(cfg, resolve=True)
+    return Case(tool, workpiece, hand, settings, config, config_hash(config))
+
+
+def _check_group_overrides(overrides: Sequence[str]) -> None:
+    """Name the unknown option and list the known ones (Hydra's own message is long)."""
+    for item in overrides:
+        key, _, value = item.partition("=")
+        key = key.lstrip("+~")
+        if key in ("hav", "glove", "tool", "workpiece", "solver") and value:
+            _check_option(key, value)
+
+
+def _cache_dir() -> Path:
+    return CONF_DIR.parent / "outputs" / ".cache" / "continuation"
+
+
+_MEMORY: dict[str, InitialState] = {}
+
+
+def continuation_state(overrides: Sequence[str] = ()) -> InitialState:
+    """The settled nominal cycle to continue from: the final state of a static-start
+    run with the default tool and workpiece and the given hand, glove and solver
+    overrides. Computed once per configuration, kept in memory and on disk
+    (``outputs/.cache/continuation``)."""
+    keep = [o for o in overrides if o.lstrip("+~").startswith(_NOMINAL_KEEPS)]
+    keep = [o for o in keep if not o.startswith("sim.initial_state")]
+    cfg = compose([*keep, "sim.initial_state=static"])
+    case = build_case(cfg)
+    key = case.config_hash
+    if key in _MEMORY:
+        return _MEMORY[key]
+    path = _cache_dir() / f"{key}.npz"
+    if path.is_file():
+        data = np.load(path)
+        state = InitialState(
+            data["state"], float(data["phase"]), float(data["reference"]), "continuation"
+        )
+    else:
+        result = run(case.tool, case.workpiece, case.hand, case.settings)
+        state = InitialState(
+            result.final_state.copy(),
+            result.final_crank_phase_rad,
+            result.initial_state.handle_reference_m,
+            "continuation",
+        )
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix(".tmp.npz")
+        np.savez(
+            tmp, state=state.state, phase=state.crank_phase_rad, reference=state.handle_reference_m
+        )
+        tmp.replace(path)
+    _MEMORY[key] = state
+    return state
+
+
+def simulate(overrides: Sequence[str] = ()) -> SimulationResult:
+    """Run the model on ``conf/config.yaml`` with Hydra override strings.
+
+    >>> res = simulate(["tool.speed_bpm=2600", "hav=iso10068_4dof"])  # doctest: +SKIP
+    >>> res.metrics["handle_acc_hw_rms_m_s2"], res.regime              # doctest: +SKIP
+    """
+    overrides = list(overrides)
+    _check_group_overrides(overrides)
+    return run_case(build_case(compose(overrides)), overrides)
+
+
+def run_case(case: Case, overrides: Sequence[str] = ()) -> SimulationResult:
+    """Run a built case; ``overrides`` (those it was composed with) define the nominal
+    configuration a continuation starts from."""
+    initial = None
+    if case.settings.initial_state == "continuation":
+        initial = continuation_state(overrides)
+    result = run(case.tool, case.workpiece, case.hand, case.settings, initial)
+    result.info["config"] = case.config
+    result.info["config_hash"] = case.config_hash
+    result.info["initial_state"] = result.initial_state.strategy
+    return result

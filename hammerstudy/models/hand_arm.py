@@ -1,0 +1,793 @@
+"""Linear hand-arm vibration (HAV) models and their linear analyses.
+
+Wang (2014), Chapter 2: the rigid hand (no dynamics), the single-DOF model of
+Reynolds & Soedel (1972, Table 2.4), the four-DOF model of ISO 10068:1998 (Table 2.5),
+the six-DOF bent-arm model of Adewusi (2009, Eqs. 2.1-2.9, Table 2.2) and the same
+model with the air-bladder glove of Dong et al. (2009, Eqs. 2.10-2.18, Table 2.1).
+
+Conventions (see ``shared/MODEL.md`` section 1):
+
+* SI units; translational coordinates in [m], rotations in [rad], positive downward
+  (toward the workpiece). All equations are deviations from static equilibrium.
+* Every model is a set of linear spring-damper elements. An element's *incidence*
+  vector ``v`` over ``[z_c, q_1 .. q_n]`` (handle displacement first, then the
+  internal coordinates) gives its stretch ``v . x``; the potential energy is
+  ``V = 1/2 sum k (v . x)^2`` and the dissipation function ``D = 1/2 sum c (v . xdot)^2``
+  (MODEL.md section 1), so Lagrange's equations give the symmetric matrices
+  ``K = sum k v v^T`` and ``C = sum c v v^T`` of shape (n+1, n+1).
+* The hand obeys ``M qddot + C[1:, :] . [zdot_c, qdot] + K[1:, :] . [z_c, q] = 0`` and
+  its dynamic force on the handle (F_dh, Eqs. 2.7-2.9 and 2.16-2.18) is
+  ``F_dh = -(K[0, :] . [z_c, q] + C[0, :] . [zdot_c, qdot]) - m_contact zddot_c``.
+
+This module is pure physics: numpy and scipy only.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field, fields
+
+import numpy as np
+import scipy.linalg
+
+from .validation import check_range
+
+__all__ = [
+    "RigidParameters",
+    "OneDofParameters",
+    "SerialChainParameters",
+    "BentArmParameters",
+    "GloveParameters",
+    "HandleCoupling",
+    "SpringDamper",
+    "HandArmModel",
+    "build_hand_arm",
+]
+
+
+# --------------------------------------------------------------------------- validation
+_check_range = check_range
+
+
+def _check_hand_forces(params: object) -> None:
+    _check_range("push_n", params.push_n, low=0.0, open_low=False, high=300.0, unit="N")
+    _check_range("grip_n", params.grip_n, low=0.0, open_low=False, high=300.0, unit="N")
+
+
+def _check_fields_by_suffix(params: object) -> None:
+    """Masses, inertias, lengths and stiffnesses > 0; dampings >= 0 (by field unit suffix)."""
+    for f in fields(params):
+        if f.name in ("push_n", "grip_n"):
+            continue
+        value = getattr(params, f.name)
+        unit = _unit_of(f.name)
+        non_negative = "damping" in f.name
+        _check_range(f.name, value, low=0.0, open_low=not non_negative, unit=unit)
+
+
+_SUFFIX_UNITS = {
+    "_kg_m2": "kg m^2",
+    "_kg": "kg",
+    "_nms_per_rad": "N m s/rad",
+    "_nm_per_rad": "N m/rad",
+    "_ns_per_m": "N s/m",
+    "_n_per_m": "N/m",
+    "_m": "m",
+}
+
+
+def _unit_of(name: str) -> str:
+    for suffix, unit in _SUFFIX_UNITS.items():
+        if name.endswith(suffix):
+            return unit
+    return ""
+
+
+# --------------------------------------------------------------------------- parameters
+@dataclass(frozen=True)
+class RigidParameters:
+    """No hand-arm dynamics: only the static hand forces (``hav=none``).
+
+    push_n : net static push force on the handle [N]
+    grip_n : grip force [N] (ISO 15230; Wang (2014) Eqs. 2.19-2.20)
+    """
+
+    push_n: float
+    grip_n: float = 0.0
+
+    def __post_init__(self) -> None:
+        _check_hand_forces(self)
+
+
+@dataclass(frozen=True)
+class OneDofParameters:
+    """Reynolds & Soedel (1972) single-DOF model, Wang (2014) Table 2.4, Fig. 2.6a.
+
+    The contact mass ``mass_kg`` [kg] moves with the handle and is tied to ground by
+    ``stiffness_n_per_m`` [N/m] and ``damping_ns_per_m`` [N s/m].
+    """
+
+    push_n: float
+    grip_n: float
+    mass_kg: float
+    stiffness_n_per_m: float
+    damping_ns_per_m: float
+
+    def __post_init__(self) -> None:
+        _check_hand_forces(self)
+        _check_fields_by_suffix(self)
+
+
+@dataclass(frozen=True)
+class SerialChainParameters:
+    """ISO 10068:1998 four-DOF model, Wang (2014) Table 2.5, Fig. 2.6b.
+
+    ``masses_kg[0]`` (m1) moves with the handle; spring-damper ``i`` joins mass ``i`` to
+    mass ``i+1`` and the last one joins the last mass to ground:
+    handle = m1 -k1,c1- m2 -k2,c2- m3 -k3,c3- m4 -k4,c4- ground.
+
+    masses_kg : [kg]; stiffnesses_n_per_m : [N/m]; dampings_ns_per_m : [N s/m]
+    (equal lengths, at least one element).
+    """
+
+    push_n: float
+    grip_n: float
+    masses_kg: tuple[float, ...]
+    stiffnesses_n_per_m: tuple[float, ...]
+    dampings_ns_per_m: tuple[float, ...]
+
+    def __post_init__(self) -> None:
+        _check_hand_forces(self)
+        for name in ("masses_kg", "stiffnesses_n_per_m", "dampings_ns_per_m"):
+            values = getattr(self, name)
+            if isinstance(values, str) or not isinstance(values, Iterable):
+                raise ValueError(f"{name} = {values!r} must be a sequence of numbers")
+            object.__setattr__(self, name, tuple(float(v) for v in values))
+        n = len(self.masses_kg)
+        if n == 0:
+            raise ValueError("masses_kg = () is out of range: must have at least one mass")
+        for name in ("stiffnesses_n_per_m", "dampings_ns_per_m"):
+            if len(getattr(self, name)) != n:
+                raise ValueError(
+                    f"{name} has {len(getattr(self, name))} values: must have one per mass "
+                    f"({n}, like masses_kg)"
+                )
+        for i in range(n):
+            _check_range(f"masses_kg[{i}]", self.masses_kg[i], unit="kg")
+            _check_range(f"stiffnesses_n_per_m[{i}]", self.stiffnesses_n_per_m[i], unit="N/m")
+            _check_range(
+                f"dampings_ns_per_m[{i}]", self.dampings_ns_per_m[i], open_low=False, unit="N s/m"
+            )
+
+
+@dataclass(frozen=True)
+class BentArmParameters:
+    """Adewusi (2009) six-DOF bent-arm model, Wang (2014) Eqs. 2.1-2.9, Table 2.2.
+
+    Thesis symbols: m_tf, m_f, m_tp, m_p, m_fa, m_ua, m_b [kg]; J_ua, J_b [kg m^2];
+    l_ue, l_us, h [m]; c1, c2, c3, cw, ce, cs [N s/m]; Ce, Cs, Cb [N m s/rad];
+    k1, k2, k3, kw, ke, ks [N/m]; Ke, Ks, Kb [N m/rad]. ``trunk_mass_kg`` (m_b) enters
+    the model only through ``trunk_inertia_kg_m2`` (J_b about the pelvic joint).
+    """
+
+    push_n: float
+    grip_n: float
+    finger_tissue_mass_kg: float  # m_tf
+    finger_mass_kg: float  # m_f
+    palm_tissue_mass_kg: float  # m_tp
+    palm_mass_kg: float  # m_p
+    forearm_mass_kg: float  # m_fa
+    upper_arm_mass_kg: float  # m_ua
+    trunk_mass_kg: float  # m_b
+    upper_arm_inertia_kg_m2: float  # J_ua
+    trunk_inertia_kg_m2: float  # J_b
+    elbow_lever_m: float  # l_ue
+    shoulder_lever_m: float  # l_us
+    trunk_height_m: float  # h
+    finger_tissue_damping_ns_per_m: float  # c1
+    palm_tissue_damping_ns_per_m: float  # c2
+    finger_palm_damping_ns_per_m: float  # c3
+    wrist_damping_ns_per_m: float  # cw
+    elbow_damping_ns_per_m: float  # ce
+    shoulder_damping_ns_per_m: float  # cs
+    elbow_rotational_damping_nms_per_rad: float  # Ce
+    shoulder_rotational_damping_nms_per_rad: float  # Cs
+    trunk_rotational_damping_nms_per_rad: float  # Cb
+    finger_tissue_stiffness_n_per_m: float  # k1
+    palm_tissue_stiffness_n_per_m: float  # k2
+    finger_palm_stiffness_n_per_m: float  # k3
+    wrist_stiffness_n_per_m: float  # kw
+    elbow_stiffness_n_per_m: float  # ke
+    shoulder_stiffness_n_per_m: float  # ks
+    elbow_rotational_stiffness_nm_per_rad: float  # Ke
+    shoulder_rotational_stiffness_nm_per_rad: float  # Ks
+    trunk_rotational_stiffness_nm_per_rad: float  # Kb
+
+    def __post_init__(self) -> None:
+        _check_hand_forces(self)
+        _check_fields_by_suffix(self)
+
+
+@dataclass(frozen=True)
+class GloveParameters:
+    """Air-bladder anti-vibration glove, Dong et al. (2009); Wang (2014) Table 2.1.
+
+    finger_mass_kg, palm_mass_kg : glove masses m_g1, m_g2 [kg] (>= 0)
+    finger_stiffness_n_per_m, palm_stiffness_n_per_m : k_g1, k_g2 [N/m] (> 0)
+    finger_damping_ns_per_m, palm_damping_ns_per_m : c_g1, c_g2 [N s/m] (>= 0)
+
+    The bare hand is ``glove=None`` in :func:`build_hand_arm`, not a zero glove.
+    """
+
+    finger_mass_kg: float
+    finger_stiffness_n_per_m: float
+    finger_damping_ns_per_m: float
+    palm_mass_kg: float
+    palm_stiffness_n_per_m: float
+    palm_damping_ns_per_m: float
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            positive = "stiffness" in f.name
+            _check_range(f.name, value, low=0.0, open_low=positive, unit=_unit_of(f.name))
+
+
+# --------------------------------------------------------------------------- elements
+@dataclass(frozen=True, eq=False)
+class SpringDamper:
+    """One linear spring-damper element (an entry of V and D, MODEL.md section 1).
+
+    name : element name ("palm_tissue", "wrist", "elbow_rotation", ...)
+    stiffness : [N/m] or [N m/rad]; damping : [N s/m] or [N m s/rad]
+    incidence : (n+1,) weights over ``[z_c, q]``; the stretch is ``incidence . x``
+    branch : "finger" (finger-side load path), "palm" or "arm"
+    rotational : True if the stretch is an angle [rad]
+    """
+
+    name: str
+    stiffness: float
+    damping: float
+    incidence: np.ndarray
+    branch: str = "arm"
+    rotational: bool = False
+
+
+@dataclass(frozen=True, eq=False)
+class HandleCoupling:
+    """The share of one driving point (fingers or palm) in the handle row.
+
+    The dynamic force of that side of the hand on the handle is
+    ``F = -(stiffness_row . [z_c, q] + damping_row . [zdot_c, qdot]) - contact_mass_kg zddot_c``
+    (Wang (2014) Eqs. 2.8/2.9 bare, 2.16/2.17 gloved).
+
+    stiffness_row : (n+1,) [N/m]; damping_row : (n+1,) [N s/m]; contact_mass_kg : [kg]
+    """
+
+    stiffness_row: np.ndarray
+    damping_row: np.ndarray
+    contact_mass_kg: float
+
+
+def _angular_frequencies(f_hz: np.ndarray | float) -> np.ndarray:
+    """Flattened angular frequencies 2 pi f [rad/s] of the frequencies ``f_hz`` [Hz]."""
+    return 2.0 * np.pi * np.atleast_1d(np.asarray(f_hz, dtype=np.float64)).ravel()
+
+
+def _frozen(a: np.ndarray) -> np.ndarray:
+    a = np.array(a, dtype=np.float64)
+    a.setflags(write=False)
+    return a
+
+
+# --------------------------------------------------------------------------- the model
+@dataclass(frozen=True, eq=False)
+class HandArmModel:
+    """A linear hand-arm model coupled to the handle displacement ``z_c``.
+
+    The interface the hammer kernel couples to:
+
+    name : model name
+    coordinate_names : the n internal coordinates q (n = 0 for the rigid and 1-DOF models)
+    mass_matrix : (n, n) [kg, kg m^2], diagonal for all models here
+    damping_matrix : (n+1, n+1) over ``[z_c, q]`` [N s/m, N m s/rad]
+    stiffness_matrix : (n+1, n+1) over ``[z_c, q]`` [N/m, N m/rad]
+    contact_mass_kg : tissue mass moving rigidly with the handle [kg]
+        (m_tf + m_tp bare bent-arm, m1 for the 1-DOF and 4-DOF models, 0 gloved/rigid)
+    push_n, grip_n : static hand forces [N]
+    segment_index : "fingers", "palm", "forearm", "upper_arm" (and "finger_tissue",
+        "palm_tissue" gloved) -> index into q, where the model has them
+
+    Further attributes:
+
+    coordinate_labels : thesis name of each internal coordinate's mode (Table 2.3)
+    finger_coupling, palm_coupling : :class:`HandleCoupling` of the two driving points
+        (bent-arm models; ``None`` otherwise); they sum to the handle row
+    response_points : name -> (n,) weights over q of the transmissibility points
+        (Eqs. 2.31-2.33; bent-arm models only)
+    elements : the spring-damper elements K and C were assembled from
+    finger_coordinates : indices into q of the finger-side coordinates (left out of
+        the static load path, Wang (2014) section 2.6)
+    """
+
+    name: str
+    coordinate_names: tuple[str, ...]
+    mass_matrix: np.ndarray
+    damping_matrix: np.ndarray
+    stiffness_matrix: np.ndarray
+    contact_mass_kg: float
+    push_n: float
+    grip_n: float
+    segment_index: dict[str, int]
+    coordinate_labels: tuple[str, ...] = ()
+    finger_coupling: HandleCoupling | None = None
+    palm_coupling: HandleCoupling | None = None
+    response_points: dict[str, np.ndarray] = field(default_factory=dict)
+    elements: tuple[SpringDamper, ...] = ()
+    finger_coordinates: tuple[int, ...] = ()
+
+    # ----------------------------------------------------------------- properties
+    @property
+    def n_coordinates(self) -> int:
+        """Number n of internal coordinates."""
+        return len(self.coordinate_names)
+
+    @property
+    def is_bent_arm(self) -> bool:
+        """True for the bent-arm models (bare or gloved): two driving points."""
+        return self.finger_coupling is not None
+
+    # ----------------------------------------------------------------- modal
+    def _modes(self) -> tuple[np.ndarray, np.ndarray]:
+        k_qq = self.stiffness_matrix[1:, 1:]
+        eigenvalues, shapes = scipy.linalg.eigh(k_qq, self.mass_matrix)
+        return np.sqrt(np.clip(eigenvalues, 0.0, None)) / (2.0 * np.pi), shapes
+
+    def natural_frequencies_hz(self) -> np.ndarray:
+        """Undamped natural frequencies [Hz], ascending.
+
+        For models with internal coordinates (n > 0) these are the modes of the hand
+        with the handle (and the contact mass moving with it) clamped: the eigenvalues
+        of ``K[1:, 1:]`` against ``M`` (Wang (2014) section 2.5, Table 2.3).
+        For the 1-DOF model (n = 0) the only mode is the contact mass on its spring with
+        the handle free: ``sqrt(k1/m1)/(2 pi)`` (about 30.0 Hz, MODEL.md section 1).
+        The rigid hand has none.
+        """
+        if self.n_coordinates > 0:
+            return self._modes()[0]
+        if self.contact_mass_kg > 0.0 and self.stiffness_matrix[0, 0] > 0.0:
+            omega = math.sqrt(self.stiffness_matrix[0, 0] / self.contact_mass_kg)
+            return np.array([omega / (2.0 * np.pi)])
+        return np.zeros(0)
+
+    def dominant_modes(self) -> list[str]:
+        """Name of the dominant coordinate of each mode, in the order of
+        :meth:`natural_frequencies_hz`: the coordinate with the largest share of the
+        modal kinetic energy ``phi_i (M phi)_i`` (thesis names, Table 2.3)."""
+        if self.n_coordinates == 0:
+            return ["contact mass"] if self.natural_frequencies_hz().size else []
+        _, shapes = self._modes()
+        energy = shapes * (self.mass_matrix @ shapes)
+        return [self.coordinate_labels[i] for i in np.argmax(np.abs(energy), axis=0)]
+
+    # ----------------------------------------------------------------- static
+    def static_state(self, push_n: float | None = None, *, include_fingers: bool = False):
+        """Static deflection state ``[z_c, q]`` [m, rad] under the net push force [N].
+
+        Wang (2014) Eqs. 2.19-2.23: the net push force acts at the driving point (the
+        palm tissue, which moves with the handle node ``z_c``); deflections are positive
+        toward the body (the direction of the push on the hand), relative to the fixed
+        support. With ``include_fingers=False`` (the thesis reading) the finger-side
+        elements and coordinates are left out of the load path (chain z_tp -> z_p ->
+        z_fa -> z_ua/theta_ua -> theta_b -> ground) and the finger coordinates are NaN;
+        with ``True`` the full stiffness matrix carries the push.
+        """
+        push = self.push_n if push_n is None else float(push_n)
+        n1 = self.n_coordinates + 1
+        state = np.zeros(n1)
+        if not self.elements:
+            return state
+        left_out = set() if include_fingers else {1 + i for i in self.finger_coordinates}
+        keep = [i for i in range(n1) if i not in left_out]
+        stiffness = np.zeros((n1, n1))
+        for element in self.elements:
+            if element.branch == "finger" and not include_fingers:
+                continue
+            stiffness += element.stiffness * np.outer(element.incidence, element.incidence)
+        load = np.zeros(len(keep))
+        load[0] = push
+        state[keep] = np.linalg.solve(stiffness[np.ix_(keep, keep)], load)
+        state[sorted(left_out)] = np.nan
+        return state
+
+    def static_deflection_m(self, push_n: float | None = None) -> float:
+        """Total static deflection of the driving point relative to the fixed support
+        [m] under the net push force ``push_n`` [N] (default: the model's push_n).
+
+        Wang (2014) Table 2.6: the palm-tissue node of the bent-arm model (fingers left
+        out, Eqs. 2.21-2.23), the contact mass m1 of the 1-DOF and 4-DOF models (for the
+        serial chain the series sum of the compliances). Zero for the rigid hand.
+        """
+        return float(self.static_state(push_n)[0])
+
+    def static_segment_deflections_m(self, push_n: float | None = None) -> dict[str, float]:
+        """Static deflections [m] of the segments under the net push ``push_n`` [N].
+
+        Keys: "total" (the driving point, :meth:`static_deflection_m`), one key per
+        translational element of the load path with its stretch (bent-arm: "glove_palm"
+        z_c - z_tp gloved, "palm_tissue" z_c - z_p bare or z_tp - z_p gloved,
+        "palm_wrist" z_p - z_fa (the thesis's palm-wrist deflection, section 2.6),
+        "elbow" z_fa - z_ua + l_ue theta_ua,
+        "shoulder" z_ua + l_us theta_ua - h theta_b; serial chain: "spring_1" ...), and
+        for the bent-arm models "forearm" z_fa - z_ua: the forearm deflection the thesis
+        reports in section 2.6 (18.36 / 167.33 mm) is this difference; its printed
+        formula adds theta_ua l_ue, which is the "elbow" entry (18.09 / 167.00 mm).
+        """
+        state = self.static_state(push_n)
+        out = {"total": float(state[0])}
+        for element in self.elements:
+            if element.rotational or element.branch == "finger":
+                continue
+            touched = element.incidence != 0.0
+            out[element.name] = float(element.incidence[touched] @ state[touched])
+        if "forearm" in self.segment_index and "upper_arm" in self.segment_index:
+            out["forearm"] = float(
+                state[1 + self.segment_index["forearm"]]
+                - state[1 + self.segment_index["upper_arm"]]
+            )
+        return out
+
+    # ----------------------------------------------------------------- frequency domain
+    def internal_response(self, f_hz: np.ndarray | float) -> np.ndarray:
+        """Complex amplitudes Q of the internal coordinates per unit handle displacement
+        ``Z_c = 1`` [m/m, rad/m], shape (len(f_hz), n): the solution of
+        ``(K_qq - w^2 M + j w C_qq) Q = -(K_q0 + j w C_q0)`` (Eqs. 2.34-2.37)."""
+        omega = _angular_frequencies(f_hz)
+        n = self.n_coordinates
+        if n == 0:
+            return np.zeros((omega.size, 0), dtype=complex)
+        jw = 1j * omega[:, None, None]
+        system = (
+            self.stiffness_matrix[None, 1:, 1:]
+            + jw * self.damping_matrix[None, 1:, 1:]
+            - omega[:, None, None] ** 2 * self.mass_matrix[None]
+        )
+        forcing = -(
+            self.stiffness_matrix[None, 1:, 0] + jw[:, :, 0] * self.damping_matrix[None, 1:, 0]
+        )
+        return np.linalg.solve(system, forcing[..., None])[..., 0]
+
+    def _impedance(self, omega, states, stiffness_row, damping_row, contact_mass_kg):
+        """Force of the handle on the hand per unit handle velocity [N s/m]."""
+        jw = 1j * omega
+        force_on_hand = (
+            states @ stiffness_row + jw * (states @ damping_row) - omega**2 * contact_mass_kg
+        )
+        return force_on_hand / jw
+
+    def dpmi(self, f_hz: np.ndarray | float) -> np.ndarray:
+        """Driving-point mechanical impedance ``Z(jw) = F(jw)/(jw Z_c(jw))`` [N s/m],
+        F the force of the handle on the hand (Wang (2014) Eqs. 2.24, 2.30); complex,
+        one value per frequency [Hz]."""
+        omega = _angular_frequencies(f_hz)
+        states = np.concatenate([np.ones((omega.size, 1)), self.internal_response(f_hz)], axis=1)
+        return self._impedance(
+            omega, states, self.stiffness_matrix[0], self.damping_matrix[0], self.contact_mass_kg
+        )
+
+    def dpmi_parts(self, f_hz: np.ndarray | float) -> dict[str, np.ndarray]:
+        """Total, finger-side and palm-side DPMI [N s/m] (Wang (2014) Eqs. 2.25-2.30):
+        ``Z_finger = (k1 + j w c1)(Z_c - Z_f)/(j w Z_c) + j w m_tf`` bare, with the glove
+        layer ``(k_g1 + j w c_g1)(Z_c - Z_tf)`` instead gloved; likewise the palm.
+        Bent-arm models only (the others have one driving point)."""
+        if not self.is_bent_arm:
+            raise ValueError(
+                f"dpmi_parts: the {self.name!r} model has a single driving point; the "
+                "finger/palm split exists only for the bent-arm models (use dpmi())"
+            )
+        omega = _angular_frequencies(f_hz)
+        states = np.concatenate([np.ones((omega.size, 1)), self.internal_response(f_hz)], axis=1)
+        parts = {"total": self.dpmi(f_hz)}
+        for side, coupling in (("finger", self.finger_coupling), ("palm", self.palm_coupling)):
+            parts[side] = self._impedance(
+                omega,
+                states,
+                coupling.stiffness_row,
+                coupling.damping_row,
+                coupling.contact_mass_kg,
+            )
+        return parts
+
+    def transmissibility(self, f_hz: np.ndarray | float) -> dict[str, np.ndarray]:
+        """Complex vibration transmissibility from the handle (Wang (2014) Eqs. 2.31-2.33):
+        "wrist" ``Z_p/Z_c``, "elbow" ``Z_ua/Z_c`` (the upper-arm mass centre, as the
+        thesis defines it, not the elbow joint z_ua - l_ue theta_ua), "shoulder"
+        ``(Z_ua + l_us Theta_ua)/Z_c``. Bent-arm models (bare or gloved) only."""
+        if not self.response_points:
+            raise ValueError(
+                f"transmissibility: the {self.name!r} model has no wrist, elbow or shoulder "
+                "coordinates; it is defined for the bent-arm models only"
+            )
+        states = self.internal_response(f_hz)
+        return {name: states @ weights for name, weights in self.response_points.items()}
+
+    def energy_dissipated_per_cycle(
+        self, f_hz: np.ndarray | float, amplitude_m: np.ndarray | float
+    ) -> np.ndarray:
+        """Energy [J] the hand-arm dissipates per cycle of a harmonic handle displacement
+        of amplitude ``amplitude_m`` [m] at ``f_hz`` [Hz].
+
+        With handle velocity amplitude ``V = w X`` the mean absorbed power is
+        ``1/2 Re(Z) V^2`` (Z the DPMI), so per period ``2 pi / w``:
+        ``E = pi w X^2 Re Z(jw)``. Non-negative because C is positive semi-definite.
+        """
+        omega = 2.0 * np.pi * np.asarray(f_hz, dtype=np.float64)
+        impedance = self.dpmi(f_hz).reshape(np.shape(omega))
+        return np.pi * omega * np.asarray(amplitude_m, dtype=np.float64) ** 2 * impedance.real
+
+
+# --------------------------------------------------------------------------- assembly
+class _Assembler:
+    """Collects coordinates (with their inertias) and spring-damper elements."""
+
+    def __init__(self) -> None:
+        self.names: list[str] = []
+        self.labels: list[str] = []
+        self.inertias: list[float] = []
+        self._terms: list[tuple[str, float, float, dict[str, float], str, bool]] = []
+
+    def coordinate(self, name: str, inertia: float, label: str) -> None:
+        self.names.append(name)
+        self.inertias.append(inertia)
+        self.labels.append(label)
+
+    def element(
+        self,
+        name: str,
+        stiffness: float,
+        damping: float,
+        stretch: dict[str, float],
+        branch: str = "arm",
+        rotational: bool = False,
+    ) -> None:
+        """``stretch`` maps "z_c" or coordinate names to their weight in the stretch."""
+        self._terms.append((name, stiffness, damping, stretch, branch, rotational))
+
+    def build(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, tuple[SpringDamper, ...]]:
+        index = {"z_c": 0} | {name: 1 + i for i, name in enumerate(self.names)}
+        n1 = len(self.names) + 1
+        stiffness = np.zeros((n1, n1))
+        damping = np.zeros((n1, n1))
+        elements = []
+        for name, k, c, stretch, branch, rotational in self._terms:
+            v = np.zeros(n1)
+            for coordinate, weight in stretch.items():
+                v[index[coordinate]] += weight
+            stiffness += k * np.outer(v, v)
+            damping += c * np.outer(v, v)
+            elements.append(SpringDamper(name, k, c, _frozen(v), branch, rotational))
+        mass = np.diag(self.inertias) if self.inertias else np.zeros((0, 0))
+        return mass, damping, stiffness, tuple(elements)
+
+    def weights(self, combination: dict[str, float]) -> np.ndarray:
+        w = np.zeros(len(self.names))
+        for coordinate, weight in combination.items():
+            w[self.names.index(coordinate)] += weight
+        return _frozen(w)
+
+
+def _coupling(elements: Sequence[SpringDamper], branch: str, mass_kg: float) -> HandleCoupling:
+    """Handle-row share of the elements of one driving point (those touching z_c)."""
+    n1 = elements[0].incidence.size
+    k_row = np.zeros(n1)
+    c_row = np.zeros(n1)
+    for e in elements:
+        if e.branch == branch and e.incidence[0] != 0.0:
+            k_row += e.stiffness * e.incidence[0] * e.incidence
+            c_row += e.damping * e.incidence[0] * e.incidence
+    return HandleCoupling(_frozen(k_row), _frozen(c_row), float(mass_kg))
+
+
+def _model(name: str, asm: _Assembler, params, contact_mass_kg: float, **extra) -> HandArmModel:
+    mass, damping, stiffness, elements = asm.build()
+    return HandArmModel(
+        name=name,
+        coordinate_names=tuple(asm.names),
+        mass_matrix=_frozen(mass),
+        damping_matrix=_frozen(damping),
+        stiffness_matrix=_frozen(stiffness),
+        contact_mass_kg=float(contact_mass_kg),
+        push_n=float(params.push_n),
+        grip_n=float(params.grip_n),
+        coordinate_labels=tuple(asm.labels),
+        elements=elements,
+        **extra,
+    )
+
+
+def _rigid(params: RigidParameters) -> HandArmModel:
+    return _model("rigid", _Assembler(), params, 0.0, segment_index={})
+
+
+def _one_dof(p: OneDofParameters) -> HandArmModel:
+    """Reynolds & Soedel (1972): m1 on the handle, k1 and c1 to ground (Fig. 2.6a)."""
+    asm = _Assembler()
+    asm.element("spring_1", p.stiffness_n_per_m, p.damping_ns_per_m, {"z_c": 1.0})
+    return _model("one_dof", asm, p, p.mass_kg, segment_index={})
+
+
+def _serial_chain(p: SerialChainParameters) -> HandArmModel:
+    """ISO 10068:1998 chain: handle = m1 -k1- m2 -k2- m3 -k3- m4 -k4- ground (Fig. 2.6b)."""
+    asm = _Assembler()
+    n = len(p.masses_kg)
+    nodes = ["z_c"] + [f"z_{i + 1}" for i in range(1, n)]
+    for i in range(1, n):
+        asm.coordinate(nodes[i], p.masses_kg[i], f"mass m{i + 1}")
+    for i in range(n):
+        stretch = {nodes[i]: 1.0}
+        if i + 1 < n:
+            stretch[nodes[i + 1]] = -1.0
+        asm.element(f"spring_{i + 1}", p.stiffnesses_n_per_m[i], p.dampings_ns_per_m[i], stretch)
+    return _model("serial_chain", asm, p, p.masses_kg[0], segment_index={})
+
+
+def _bent_arm(p: BentArmParameters, glove: GloveParameters | None) -> HandArmModel:
+    """Adewusi (2009) bent-arm model, Eqs. 2.1-2.6 (bare) or 2.10-2.15 (gloved).
+
+    Stretches (MODEL.md section 1; signed so that the push compresses them
+    positively): k1 (z_c - z_f), k2 (z_c - z_p), k3 (z_f - z_p), kw (z_p - z_fa),
+    ke (z_fa - z_ua + l_ue theta_ua), ks (z_ua + l_us theta_ua - h theta_b), Ke theta_ua,
+    Ks (theta_ua - theta_b), Kb theta_b. Gloved, the tissue-plus-glove masses z_tf, z_tp
+    sit between: k_g1 (z_c - z_tf), k1 (z_tf - z_f), likewise the palm.
+    """
+    asm = _Assembler()
+    finger_node, palm_node = "z_c", "z_c"
+    if glove is not None:
+        asm.coordinate(
+            "z_tf", p.finger_tissue_mass_kg + glove.finger_mass_kg, "finger tissue-glove mass"
+        )
+        asm.coordinate("z_tp", p.palm_tissue_mass_kg + glove.palm_mass_kg, "palm tissue-glove mass")
+        finger_node, palm_node = "z_tf", "z_tp"
+    asm.coordinate("z_f", p.finger_mass_kg, "finger mass")
+    asm.coordinate("z_p", p.palm_mass_kg, "palm-wrist mass")
+    asm.coordinate("z_fa", p.forearm_mass_kg, "forearm mass")
+    asm.coordinate("z_ua", p.upper_arm_mass_kg, "upper arm mass")
+    asm.coordinate("theta_ua", p.upper_arm_inertia_kg_m2, "upper arm rotation")
+    asm.coordinate("theta_b", p.trunk_inertia_kg_m2, "trunk rotation")
+
+    if glove is not None:
+        asm.element(
+            "glove_finger",
+            glove.finger_stiffness_n_per_m,
+            glove.finger_damping_ns_per_m,
+            {"z_c": 1.0, "z_tf": -1.0},
+            branch="finger",
+        )
+        asm.element(
+            "glove_palm",
+            glove.palm_stiffness_n_per_m,
+            glove.palm_damping_ns_per_m,
+            {"z_c": 1.0, "z_tp": -1.0},
+            branch="palm",
+        )
+    asm.element(
+        "finger_tissue",
+        p.finger_tissue_stiffness_n_per_m,
+        p.finger_tissue_damping_ns_per_m,
+        {finger_node: 1.0, "z_f": -1.0},
+        branch="finger",
+    )
+    asm.element(
+        "palm_tissue",
+        p.palm_tissue_stiffness_n_per_m,
+        p.palm_tissue_damping_ns_per_m,
+        {palm_node: 1.0, "z_p": -1.0},
+        branch="palm",
+    )
+    asm.element(
+        "finger_palm",
+        p.finger_palm_stiffness_n_per_m,
+        p.finger_palm_damping_ns_per_m,
+        {"z_f": 1.0, "z_p": -1.0},
+        branch="finger",
+    )
+    asm.element(
+        "palm_wrist",
+        p.wrist_stiffness_n_per_m,
+        p.wrist_damping_ns_per_m,
+        {"z_p": 1.0, "z_fa": -1.0},
+    )
+    asm.element(
+        "elbow",
+        p.elbow_stiffness_n_per_m,
+        p.elbow_damping_ns_per_m,
+        {"z_fa": 1.0, "z_ua": -1.0, "theta_ua": p.elbow_lever_m},
+    )
+    asm.element(
+        "shoulder",
+        p.shoulder_stiffness_n_per_m,
+        p.shoulder_damping_ns_per_m,
+        {"z_ua": 1.0, "theta_ua": p.shoulder_lever_m, "theta_b": -p.trunk_height_m},
+    )
+    asm.element(
+        "elbow_rotation",
+        p.elbow_rotational_stiffness_nm_per_rad,
+        p.elbow_rotational_damping_nms_per_rad,
+        {"theta_ua": 1.0},
+        rotational=True,
+    )
+    asm.element(
+        "shoulder_rotation",
+        p.shoulder_rotational_stiffness_nm_per_rad,
+        p.shoulder_rotational_damping_nms_per_rad,
+        {"theta_ua": 1.0, "theta_b": -1.0},
+        rotational=True,
+    )
+    asm.element(
+        "trunk_rotation",
+        p.trunk_rotational_stiffness_nm_per_rad,
+        p.trunk_rotational_damping_nms_per_rad,
+        {"theta_b": 1.0},
+        rotational=True,
+    )
+
+    segment_names = {"fingers": "z_f", "palm": "z_p", "forearm": "z_fa", "upper_arm": "z_ua"}
+    if glove is not None:
+        segment_names |= {"finger_tissue": "z_tf", "palm_tissue": "z_tp"}
+        contact_finger, contact_palm = 0.0, 0.0
+    else:
+        contact_finger, contact_palm = p.finger_tissue_mass_kg, p.palm_tissue_mass_kg
+    mass, damping, stiffness, elements = asm.build()
+    finger_coordinates = tuple(
+        asm.names.index(c) for c in (("z_tf", "z_f") if glove is not None else ("z_f",))
+    )
+    return HandArmModel(
+        name="bent_arm_gloved" if glove is not None else "bent_arm",
+        coordinate_names=tuple(asm.names),
+        mass_matrix=_frozen(mass),
+        damping_matrix=_frozen(damping),
+        stiffness_matrix=_frozen(stiffness),
+        contact_mass_kg=float(contact_finger + contact_palm),
+        push_n=float(p.push_n),
+        grip_n=float(p.grip_n),
+        segment_index={key: asm.names.index(c) for key, c in segment_names.items()},
+        coordinate_labels=tuple(asm.labels),
+        finger_coupling=_coupling(elements, "finger", contact_finger),
+        palm_coupling=_coupling(elements, "palm", contact_palm),
+        response_points={
+            "wrist": asm.weights({"z_p": 1.0}),
+            "elbow": asm.weights({"z_ua": 1.0}),
+            "shoulder": asm.weights({"z_ua": 1.0, "theta_ua": p.shoulder_lever_m}),
+        },
+        elements=elements,
+        finger_coordinates=finger_coordinates,
+    )
+
+
+_PARAMETER_TYPES = (RigidParameters, OneDofParameters, SerialChainParameters, BentArmParameters)
+
+
+def build_hand_arm(
+    params: RigidParameters | OneDofParameters | SerialChainParameters | BentArmParameters,
+    glove: GloveParameters | None = None,
+) -> HandArmModel:
+    """Assemble the linear hand-arm model for ``params`` (one of the parameter classes),
+    optionally with the anti-vibration glove (bent-arm models only, Eqs. 2.10-2.18)."""
+    if glove is not None and not isinstance(glove, GloveParameters):
+        raise TypeError(f"glove must be GloveParameters or None, not {type(glove).__name__}")
+    if isinstance(params, BentArmParameters):
+        return _bent_arm(params, glove)
+    if not isinstance(params, _PARAMETER_TYPES):
+        names = ", ".join(t.__name__ for t in _PARAMETER_TYPES)
+        raise TypeError(f"params must be one of {names}, not {type(params).__name__}")
+    if glove is not None:
+        raise ValueError(
+            f"a glove can only be combined with the bent-arm model (two driving points), "
+            f"not with {type(params).__name__}; use glove=None"
+        )
+    if isinstance(params, OneDofParameters):
+        return _one_dof(params)
+    if isinstance(params, SerialChainParameters):
+        return _serial_chain(params)
+    return _rigid(params)

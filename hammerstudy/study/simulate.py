@@ -1,0 +1,533 @@
+"""One run of the coupled hand-tool-workpiece model: parameters in, metrics out.
+
+:func:`run` packs the model dataclasses into the kernel's flat arrays, integrates
+(compiled once per process), discards the transient, and reduces a whole number of
+crank revolutions of the settled cycle to the metrics of Wang (2014) Chapter 4 and
+ISO 5349-1. It also classifies the run's regime (working / sealed / multi-impact /
+no impact / not settled), since from rest some parameter points seal the upper
+chamber around a trapped air mass (MODEL.md §2, "Regimes and history").
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from functools import cached_property
+
+import numpy as np
+
+from ..kernel.hammer import N_TOOL_STATES, A, S
+from ..kernel.integrate import STAT, STATUS, integrate_dopri5, integrate_rk4
+from ..metrics import peak_down, peak_up, rms, weighted_rms
+from ..models.hammer import (
+    P,
+    ToolParameters,
+    WorkpieceParameters,
+    pack_parameters,
+    static_equilibrium,
+)
+from ..models.hand_arm import HandArmModel
+
+__all__ = [
+    "SimulationSettings",
+    "InitialState",
+    "SimulationResult",
+    "SimulationError",
+    "run",
+    "static_initial_state",
+    "METRIC_NAMES",
+    "REGIMES",
+]
+
+#: Regime labels, in the order they are tested.
+REGIMES = ("sealed", "no_impact", "multi_impact", "not_settled", "working_modulated", "working")
+
+METRIC_NAMES = (
+    "p_uc_max_pa",
+    "p_uc_min_pa",
+    "blow_frequency_hz",
+    "cycle_frequency_hz",
+    "striker_bolt_impacts_per_rev",
+    "bolt_body_impacts_per_rev",
+    "bit_acc_peak_down_m_s2",
+    "bit_acc_peak_up_m_s2",
+    "bit_acc_rms_m_s2",
+    "handle_acc_rms_m_s2",
+    "handle_acc_hw_rms_m_s2",
+    "handle_acc_peak_down_m_s2",
+    "handle_acc_peak_up_m_s2",
+    "cutting_force_peak_n",
+    "striker_bolt_contacts_per_rev",
+    "orifice_open_max",
+    "cycle_repeat_error",
+    "cycle_drift",
+    "state_repeat_error",
+)
+
+SEGMENT_METRICS = {
+    "fingers": "fingers_acc_rms_m_s2",
+    "palm": "palm_acc_rms_m_s2",
+    "forearm": "forearm_acc_rms_m_s2",
+    "upper_arm": "upper_arm_acc_rms_m_s2",
+}
+
+
+class SimulationError(RuntimeError):
+    """The integration stopped early: a non-physical state, NaN, or a step limit."""
+
+
+@dataclass(frozen=True)
+class SimulationSettings:
+    """Integration and measurement settings (``conf/solver/*.yaml``, key ``sim``)."""
+
+    method: str
+    duration_s: float
+    measure_s: float
+    rtol: float
+    max_step_s: float
+    event_min_step_s: float
+    rk4_step_s: float
+    sample_rate_hz: float
+    initial_state: str
+    record: str
+    settle_tolerance: float
+    max_steps: int
+
+    def __post_init__(self) -> None:
+        if self.method not in ("dopri5", "rk4"):
+            raise ValueError(
+                f"sim.method = {self.method!r} is not allowed: must be 'dopri5' or 'rk4'"
+            )
+        if self.measure_s > self.duration_s:
+            raise ValueError(
+                f"sim.measure_s = {self.measure_s:g} is out of range: must be <= sim.duration_s "
+                f"= {self.duration_s:g} s"
+            )
+
+
+@dataclass(frozen=True)
+class InitialState:
+    """Where a run starts: the state vector, the crank angle at t = 0 and the body
+    position at which the hand-arm model is at its static equilibrium."""
+
+    state: np.ndarray
+    crank_phase_rad: float
+    handle_reference_m: float
+    strategy: str
+
+
+def static_initial_state(
+    tool: ToolParameters, workpiece: WorkpieceParameters, hand: HandArmModel
+) -> InitialState:
+    """Static equilibrium with the piston at top dead centre, ``P_UC = P_a``."""
+    eq = static_equilibrium(tool, workpiece, hand.push_n)
+    n = len(hand.coordinate_names)
+    y = np.zeros(N_TOOL_STATES + 2 * n)
+    y[S.Z_BODY] = eq.body_m
+    y[S.Z_STRIKER] = eq.body_m + eq.striker_rel_m
+    y[S.Z_BOLT] = eq.body_m + eq.bolt_rel_m
+    y[S.Z_BIT] = eq.body_m + eq.bit_rel_m
+    y[S.PRESSURE] = tool.atmospheric_pressure_pa
+    y[S.DENSITY] = tool.atmospheric_density_kg_m3
+    y[S.Z_PLASTIC] = eq.plastic_zone_m
+    return InitialState(y, 0.0, eq.body_m, "static")
+
+
+def _error_scales(n_hand: int) -> tuple[np.ndarray, np.ndarray]:
+    """Absolute scales and relative weights of the error norm, per state.
+
+    Positions are absolute (~0.1 m) but matter to within contact compressions of
+    ~10 µm, so they are controlled absolutely on a 1 mm scale; velocities on 1 m/s;
+    pressure and density relative to their value.
+    """
+    ns = N_TOOL_STATES + 2 * n_hand
+    scale = np.empty(ns)
+    rel = np.zeros(ns)
+    scale[S.Z_BODY : S.Z_BIT + 1] = 1e-3
+    scale[S.V_BODY : S.V_BIT + 1] = 1.0
+    scale[S.PRESSURE] = 1e4
+    rel[S.PRESSURE] = 1.0
+    scale[S.DENSITY] = 0.1
+    rel[S.DENSITY] = 1.0
+    scale[S.Z_PLASTIC] = 1e-4
+    scale[N_TOOL_STATES : N_TOOL_STATES + n_hand] = 1e-3
+    scale[N_TOOL_STATES + n_hand :] = 0.1
+    return scale, rel
+
+
+@dataclass
+class SimulationResult:
+    """Metrics, regime and the sampled record of one run.
+
+    ``times_s`` is the sampling grid, ``states`` (samples × states), ``derivatives``
+    (their time derivatives: accelerations at the velocity indices) and ``aux``
+    (derived quantities, :class:`hammerstudy.kernel.hammer.A`).
+    """
+
+    metrics: dict[str, float]
+    regime: str
+    times_s: np.ndarray
+    states: np.ndarray
+    derivatives: np.ndarray
+    aux: np.ndarray
+    hand_coordinates: tuple[str, ...]
+    stats: dict[str, float]
+    initial_state: InitialState
+    final_state: np.ndarray
+    final_crank_phase_rad: float
+    measure_start_s: float
+    wall_time_s: float = 0.0
+    info: dict = field(default_factory=dict)
+
+    @cached_property
+    def series(self):
+        """All states, P_UC, C_AU, contact and spring forces and accelerations,
+        as a pandas DataFrame indexed by time [s]."""
+        import pandas as pd
+
+        names = [
+            "body_pos_m",
+            "striker_pos_m",
+            "bolt_pos_m",
+            "bit_pos_m",
+            "body_vel_m_s",
+            "striker_vel_m_s",
+            "bolt_vel_m_s",
+            "bit_vel_m_s",
+            "upper_chamber_pressure_pa",
+            "upper_chamber_density_kg_m3",
+            "workpiece_plastic_deformation_m",
+        ]
+        n = len(self.hand_coordinates)
+        names += [f"hand_{c}" for c in self.hand_coordinates]
+        names += [f"hand_{c}_rate" for c in self.hand_coordinates]
+        data = {name: self.states[:, i] for i, name in enumerate(names)}
+        acc = {
+            "body_acc_m_s2": S.V_BODY,
+            "striker_acc_m_s2": S.V_STRIKER,
+            "bolt_acc_m_s2": S.V_BOLT,
+            "bit_acc_m_s2": S.V_BIT,
+        }
+        for name, i in acc.items():
+            data[name] = self.derivatives[:, i]
+        for j, c in enumerate(self.hand_coordinates):
+            data[f"hand_{c}_acc"] = self.derivatives[:, N_TOOL_STATES + n + j]
+        aux_names = {
+            "piston_pos_rel_m": A.PISTON_POS,
+            "piston_vel_rel_m_s": A.PISTON_VEL,
+            "orifice_open_fraction": A.ORIFICE_OPEN,
+            "striker_bolt_force_n": A.F_STRIKER_BOLT,
+            "bolt_bit_force_n": A.F_BOLT_BIT,
+            "bolt_body_force_n": A.F_BOLT_BODY,
+            "spring_force_n": A.F_SPRING,
+            "cutting_force_n": A.F_CUTTING,
+            "hand_dynamic_force_n": A.F_HAND_DYNAMIC,
+            "air_mass_flow_out_kg_s": A.MASS_FLOW_OUT,
+            "chamber_length_m": A.CHAMBER_LENGTH,
+            "bushing_pos_rel_m": A.BUSHING_POS,
+            "crank_angle_rad": A.CRANK_ANGLE,
+        }
+        for name, i in aux_names.items():
+            data[name] = self.aux[:, i]
+        frame = pd.DataFrame(data, index=pd.Index(self.times_s, name="time_s"))
+        return frame
+
+
+def _revolution_grid(tool: ToolParameters, settings: SimulationSettings):
+    """Whole revolutions: total, measured, samples per revolution and sample step."""
+    rev = tool.revolution_s
+    n_total = max(int(math.floor(settings.duration_s / rev + 1e-9)), 2)
+    n_measured = min(max(int(round(settings.measure_s / rev)), 1), n_total - 1)
+    per_rev = max(int(round(settings.sample_rate_hz * rev)), 16)
+    return n_total, n_measured, per_rev, rev / per_rev
+
+
+def run(
+    tool: ToolParameters,
+    workpiece: WorkpieceParameters,
+    hand: HandArmModel,
+    settings: SimulationSettings,
+    initial: InitialState | None = None,
+    *,
+    piston_running: bool = True,
+) -> SimulationResult:
+    """Simulate one design point and reduce it to metrics.
+
+    Raises :class:`SimulationError` (with the reason) when the integration stops early.
+    """
+    wall0 = time.perf_counter()
+    if initial is None:
+        initial = static_initial_state(tool, workpiece, hand)
+    n_hand = len(hand.coordinate_names)
+    ns = N_TOOL_STATES + 2 * n_hand
+    if initial.state.shape != (ns,):
+        raise ValueError(
+            f"initial state has {initial.state.shape[0]} entries; the model with hand "
+            f"'{hand.name}' needs {ns}"
+        )
+    params, minv, hk, hc = pack_parameters(
+        tool,
+        workpiece,
+        hand,
+        handle_reference_m=initial.handle_reference_m,
+        crank_phase_rad=initial.crank_phase_rad,
+        piston_running=piston_running,
+    )
+    n_total, n_measured, per_rev, dt = _revolution_grid(tool, settings)
+    rev = tool.revolution_s
+    t_end = n_total * rev
+    t_measure = (n_total - n_measured) * rev
+    t_out0 = 0.0 if settings.record == "full" else t_measure
+    n_out = int(round((t_end - t_out0) / dt)) + 1
+    out_y = np.empty((n_out, ns))
+    out_dy = np.empty((n_out, ns))
+    out_aux = np.empty((n_out, A.SIZE))
+    stats = np.zeros(STAT.SIZE)
+    onset_times = np.zeros(64 * n_measured + 64)
+    y0 = np.ascontiguousarray(initial.state, dtype=np.float64)
+    if settings.method == "dopri5":
+        scale, rel = _error_scales(n_hand)
+        status = integrate_dopri5(
+            y0,
+            0.0,
+            params,
+            minv,
+            hk,
+            hc,
+            settings.rtol,
+            scale,
+            rel,
+            1e-6,
+            settings.max_step_s,
+            settings.event_min_step_s,
+            t_out0,
+            dt,
+            out_y,
+            out_dy,
+            out_aux,
+            t_measure,
+            settings.max_steps,
+            onset_times,
+            stats,
+        )
+    else:
+        steps_per_sample = max(int(math.ceil(dt / settings.rk4_step_s - 1e-9)), 1)
+        status = integrate_rk4(
+            y0,
+            0.0,
+            params,
+            minv,
+            hk,
+            hc,
+            steps_per_sample,
+            t_out0,
+            dt,
+            out_y,
+            out_dy,
+            out_aux,
+            t_measure,
+            onset_times,
+            stats,
+        )
+    if status != 0:
+        raise SimulationError(
+            f"integration stopped at t = {stats[STAT.T_STOP]:.6f} s: {STATUS[int(status)]}"
+        )
+    times = t_out0 + dt * np.arange(n_out)
+    first = int(round((t_measure - t_out0) / dt))
+    # the measured window: n_measured revolutions, the closing sample left out so the
+    # record is exactly periodic for the spectra
+    window = slice(first, first + n_measured * per_rev)
+    n_onsets = min(int(stats[STAT.STRIKER_BOLT_ONSETS]), onset_times.size)
+    metrics, regime = _reduce(
+        out_y,
+        out_dy,
+        out_aux,
+        window,
+        per_rev,
+        dt,
+        stats,
+        onset_times[:n_onsets],
+        n_measured,
+        rev,
+        hand,
+        settings,
+    )
+    stats_dict = {
+        "accepted_steps": stats[STAT.ACCEPTED],
+        "rejected_steps": stats[STAT.REJECTED],
+        "rhs_calls": stats[STAT.RHS_CALLS],
+        "event_retries": stats[STAT.EVENT_RETRIES],
+    }
+    return SimulationResult(
+        metrics=metrics,
+        regime=regime,
+        times_s=times,
+        states=out_y,
+        derivatives=out_dy,
+        aux=out_aux,
+        hand_coordinates=tuple(hand.coordinate_names),
+        stats=stats_dict,
+        initial_state=initial,
+        final_state=out_y[-1].copy(),
+        final_crank_phase_rad=float(
+            (tool.crank_speed_rad_s * t_end + initial.crank_phase_rad) % (2 * math.pi)
+        ),
+        measure_start_s=t_measure,
+        wall_time_s=time.perf_counter() - wall0,
+        info={
+            "samples_per_revolution": per_rev,
+            "measured_revolutions": n_measured,
+            "sample_rate_hz": 1.0 / dt,
+        },
+    )
+
+
+def _reduce(
+    out_y, out_dy, out_aux, window, per_rev, dt, stats, onset_times, n_measured, rev, hand, settings
+):
+    """Metrics over the measured revolutions and the regime label.
+
+    A *blow* is a cluster of striker-bolt contacts: the striker rebounds off the bolt
+    and touches it again within a millisecond (seen in every working cycle), which
+    is one impact in the sense of the thesis (§4.3). Contacts closer than a tenth of
+    a revolution to the previous one belong to the same blow; both counts are kept.
+    """
+    fs = 1.0 / dt
+    y = out_y[window]
+    dy = out_dy[window]
+    aux = out_aux[window]
+    bit_acc = dy[:, S.V_BIT]
+    handle_acc = dy[:, S.V_BODY]
+    pressure = y[:, S.PRESSURE]
+    cutting = aux[:, A.F_CUTTING]
+    m: dict[str, float] = {}
+    m["p_uc_max_pa"] = float(pressure.max())
+    m["p_uc_min_pa"] = float(pressure.min())
+    gaps = np.diff(onset_times)
+    blows = int(onset_times.size > 0) + int(np.count_nonzero(gaps > 0.1 * rev))
+    m["blow_frequency_hz"] = blows / (n_measured * rev)
+    m["cycle_frequency_hz"] = _fundamental_hz(bit_acc, fs)
+    m["striker_bolt_impacts_per_rev"] = blows / n_measured
+    m["striker_bolt_contacts_per_rev"] = stats[STAT.STRIKER_BOLT_ONSETS] / n_measured
+    m["bolt_body_impacts_per_rev"] = stats[STAT.BOLT_BODY_ONSETS] / n_measured
+    m["bit_acc_peak_down_m_s2"] = peak_down(bit_acc)
+    m["bit_acc_peak_up_m_s2"] = peak_up(bit_acc)
+    m["bit_acc_rms_m_s2"] = rms(bit_acc)
+    m["handle_acc_rms_m_s2"] = rms(handle_acc)
+    m["handle_acc_hw_rms_m_s2"] = weighted_rms(handle_acc, fs)
+    m["handle_acc_peak_down_m_s2"] = peak_down(handle_acc)
+    m["handle_acc_peak_up_m_s2"] = peak_up(handle_acc)
+    m["cutting_force_peak_n"] = float(cutting.max())
+    m["orifice_open_max"] = float(aux[:, A.ORIFICE_OPEN].max())
+    n = len(hand.coordinate_names)
+    for segment, name in SEGMENT_METRICS.items():
+        if segment in hand.segment_index:
+            idx = N_TOOL_STATES + n + hand.segment_index[segment]
+            m[name] = rms(dy[:, idx])
+    m["cycle_repeat_error"], m["cycle_drift"] = _cycle_spread(y, dy, aux, per_rev, n_measured)
+    m["state_repeat_error"] = _state_repeat_error(out_y, window, per_rev)
+
+    if m["orifice_open_max"] <= 0.0:
+        regime = "sealed"
+    elif m["striker_bolt_impacts_per_rev"] < 0.5:
+        regime = "no_impact"
+    elif m["striker_bolt_impacts_per_rev"] > 1.5:
+        regime = "multi_impact"
+    elif m["cycle_drift"] > settings.settle_tolerance:
+        regime = "not_settled"
+    elif m["cycle_repeat_error"] > settings.settle_tolerance:
+        regime = "working_modulated"
+    else:
+        regime = "working"
+    return m, regime
+
+
+def _fundamental_hz(signal: np.ndarray, fs: float) -> float:
+    """Fundamental frequency of a periodic ``signal`` [Hz] from its autocorrelation:
+    the blow rate for a cycle that repeats every revolution, a fraction of it for a
+    modulated one (the rigid-hand cycle repeats every 4 blows: 7.6 Hz at 1830 bpm).
+
+    The period is the first lag (beyond 2 ms) where the circular autocorrelation
+    reaches 90 % of its largest value beyond 2 ms, refined by a parabola through the
+    neighbouring lags. Independent of the impact counting, and immune to the strong
+    higher harmonics of impact signals that fool a plain spectral-peak pick.
+    """
+    x = signal - signal.mean()
+    spectrum = np.fft.rfft(x)
+    acf = np.fft.irfft(np.abs(spectrum) ** 2, n=x.size)
+    if acf[0] <= 0.0:
+        return 0.0
+    acf /= acf[0]
+    lo = max(int(0.002 * fs), 1)
+    hi = x.size // 2
+    if hi <= lo + 2:
+        return 0.0
+    seg = acf[lo:hi]
+    threshold = 0.9 * seg.max()
+    k = lo + int(np.argmax(seg >= threshold))
+    while k + 1 < hi and acf[k + 1] > acf[k]:
+        k += 1
+    a, b, c = acf[k - 1], acf[k], acf[k + 1]
+    denom = a - 2.0 * b + c
+    shift = 0.5 * (a - c) / denom if denom != 0.0 else 0.0
+    return float(fs / (k + shift))
+
+
+def _cycle_spread(y, dy, aux, per_rev, n_measured) -> tuple[float, float]:
+    """Cycle-to-cycle spread and drift of the per-revolution P_UC maximum and
+    minimum, cutting-force peak, and handle and bit r.m.s. over the measured window.
+
+    *spread*: largest (max - min)/mean over the revolutions; 0 when the cycle repeats
+    exactly. *drift*: largest change of the mean between the first and the second half
+    of the window, relative to the mean; small for a steady cycle even when the low
+    hand-arm modes modulate it (the nominal cycle repeats every 4 revolutions, with
+    about 0.4 % on P_UC max), large while a transient is still dying out.
+    """
+    count = n_measured * per_rev
+    if n_measured < 2:
+        return 0.0, 0.0
+
+    def per_rev_values(values, reducer):
+        return reducer(values[:count].reshape(n_measured, per_rev), axis=1)
+
+    def rms_rows(a, axis):
+        return np.sqrt(np.mean(a * a, axis=axis))
+
+    series = (
+        per_rev_values(y[:, S.PRESSURE], np.max),
+        per_rev_values(y[:, S.PRESSURE], np.min),
+        per_rev_values(aux[:, A.F_CUTTING], np.max),
+        per_rev_values(dy[:, S.V_BODY], rms_rows),
+        per_rev_values(dy[:, S.V_BIT], rms_rows),
+    )
+    spread = drift = 0.0
+    half = n_measured // 2
+    for values in series:
+        mean = float(np.mean(np.abs(values)))
+        if mean > 0.0:
+            spread = max(spread, float((values.max() - values.min()) / mean))
+            if half >= 1:
+                change = abs(values[-half:].mean() - values[:half].mean()) / mean
+                drift = max(drift, float(change))
+    return spread, drift
+
+
+def _state_repeat_error(out_y: np.ndarray, window: slice, per_rev: int) -> float:
+    """Largest change of a state over the last revolution relative to its range in the
+    measured window (body position excluded: it drifts with the hand-arm's slow modes;
+    striker, bolt and bit taken relative to the body)."""
+    last = min(window.stop, out_y.shape[0] - 1)
+    prev = last - per_rev
+    rel = out_y.copy()[[prev, last]]
+    span = out_y[window].copy()
+    rel[:, 1:4] -= rel[:, [0]]
+    span[:, 1:4] -= span[:, [0]]
+    rng = span.max(axis=0) - span.min(axis=0)
+    change = np.abs(rel[1] - rel[0]) / np.where(rng > 0.0, rng, 1.0)
+    change[0] = 0.0
+    return float(change.max())
+
+
+_ = P  # index enum re-exported for callers that inspect parameters
