@@ -134,7 +134,7 @@ def _largest_metric_change(a, b) -> tuple[str, float]:
 
 
 def test_tightening_rtol_tenfold_moves_metrics_less_than_half_a_percent(nominal):
-    tight = hs.simulate(["sim.rtol=1e-7"])
+    tight = hs.simulate(["sim.rtol=1e-6"])
     worst, change = _largest_metric_change(nominal, tight)
     assert change < 0.005, worst
 
@@ -323,3 +323,41 @@ def test_every_hand_arm_option_couples(nominal):
         assert math.isfinite(result.metrics["handle_acc_hw_rms_m_s2"])
         has_segments = hav.startswith("adewusi")
         assert ("palm_acc_rms_m_s2" in result.metrics) == has_segments
+
+
+# ------------------------------------------------------------------- composition
+@pytest.mark.parametrize(
+    "overrides",
+    [
+        [],
+        ["tool.speed_bpm=2600", "hav=iso10068_4dof"],
+        ["hav=adewusi_6dof_p50", "glove=dong_air_bladder", "glove.finger_stiffness_n_per_m=1e5"],
+        ["solver=rk4", "sim.rtol=1e-7", "tool.choked_flow=true", "sim.initial_state=continuation"],
+        ["tool.orifice_count=3", "workpiece.tip_separation=True", "tool.leak_area_m2=0"],
+    ],
+)
+def test_fast_composition_equals_hydra(overrides):
+    from omegaconf import OmegaConf
+
+    from hammerstudy.app.compose import _hydra_compose
+
+    fast = OmegaConf.to_container(compose(overrides), resolve=True)
+    hydra = OmegaConf.to_container(_hydra_compose(tuple(overrides)), resolve=True)
+    assert fast == hydra
+    assert json_types(fast) == json_types(hydra)
+
+
+def json_types(tree):
+    if isinstance(tree, dict):
+        return {k: json_types(v) for k, v in tree.items()}
+    return type(tree).__name__
+
+
+@pytest.mark.parametrize(
+    ("override", "key"),
+    [("tool.speed_bmp=2600", "speed_bmp"), ("tool.speed_bpm=fast", "speed_bpm"),
+     ("tool.choked_flow=maybe", "choked_flow"), ("sim.method=euler", "sim.method")],
+)
+def test_bad_override_names_the_key(override, key):
+    with pytest.raises(Exception, match=key):
+        hs.simulate([override])

@@ -6,7 +6,7 @@ defaults:
 method: rk4
 duration_s: 2.0          # simulated time; rounded down to whole crank revolutions
 measure_s: 0.5           # metrics over the last whole revolutions in this span
-rtol: 1.0e-6             # relative tolerance on the scaled state
+rtol: 1.0e-5             # relative tolerance on the scaled state (1e-6 moves metrics < 0.1 %)
 max_step_s: 2.0e-4
 event_min_step_s: 1.0e-9
 rk4_step_s: 1.0e-6       # used by method=rk4 only

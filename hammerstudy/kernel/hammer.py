@@ -20,7 +20,10 @@ import numba as nb
 
 from ..models.hammer import P
 
-__all__ = ["S", "A", "N_TOOL_STATES", "N_SWITCHES", "rhs", "switches", "orifice_open_fraction"]
+__all__ = [
+    "S", "A", "N_TOOL_STATES", "N_SWITCHES", "N_JUMP_SWITCHES", "rhs", "switches",
+    "orifice_open_fraction",
+]
 
 
 class S(IntEnum):
@@ -62,7 +65,10 @@ class A(IntEnum):
     SIZE = 14
 
 
-N_SWITCHES = 12
+N_SWITCHES = 15
+#: The first switches mark jumps of the right-hand side (contact gaps: the damper
+#: force C*v appears or vanishes; the bushing seat: the spring preload vanishes).
+N_JUMP_SWITCHES = 4
 
 
 @nb.njit(cache=True, inline="always")
@@ -279,8 +285,9 @@ def switches(y, p, sw):
 
     Contact onsets and ends (striker-bolt, bolt-bit, bolt-body), the bushing seating,
     the striker and bushing edges passing the orifice rims, the chamber pressure
-    crossing atmospheric (flow reversal) and, with tip separation on, the tip leaving
-    the workpiece. The integrator shortens a step to end just past the first change.
+    crossing atmospheric (flow reversal), with tip separation on the tip leaving the
+    workpiece, and with clipping on the contact forces reaching zero. The integrator
+    shortens a step to meet the first change (see ``integrate_dopri5``).
     """
     z_c = y[S.Z_BODY]
     z_sc = y[S.Z_STRIKER] - z_c
@@ -307,3 +314,10 @@ def switches(y, p, sw):
         sw[11] = y[S.Z_BIT] - (p[P.L_BC_MIN] + p[P.L_TB_MIN]) - y[S.Z_PLASTIC]
     else:
         sw[11] = 1.0
+    if p[P.CLIP] > 0.5:  # clipped contact forces have a kink where they reach zero
+        v_c = y[S.V_BODY]
+        sw[12] = p[P.K_SB] * sw[0] + p[P.C_SB] * (y[S.V_STRIKER] - y[S.V_BOLT])
+        sw[13] = p[P.K_BT] * sw[1] + p[P.C_BT] * (y[S.V_BOLT] - y[S.V_BIT])
+        sw[14] = p[P.K_CB] * sw[2] - p[P.C_CB] * (y[S.V_BOLT] - v_c)
+    else:
+        sw[12] = sw[13] = sw[14] = 1.0

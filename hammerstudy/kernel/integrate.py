@@ -2,7 +2,8 @@
 switch location, and fixed-step classical RK4 as a cross-check.
 
 Both take the flat arrays of :mod:`hammerstudy.kernel.hammer`, write the state, its
-derivative and the auxiliary outputs on a fixed sampling grid, and return a status
+derivative and the auxiliary outputs on a fixed sampling grid (channel-major arrays,
+``(channels, samples)``, so that reductions read contiguous channels), and return a status
 code (:data:`STATUS`). References: Dormand & Prince (1980), *J. Comput. Appl. Math.*
 6, 19-26; dense output and step control after Hairer, Nørsett & Wanner, *Solving
 Ordinary Differential Equations I*, 2nd ed. (1993), §II.4-II.6 (DOPRI5).
@@ -16,11 +17,11 @@ from enum import IntEnum
 import numba as nb
 import numpy as np
 
-from .hammer import N_SWITCHES, N_TOOL_STATES, A, S, rhs, switches
+from .hammer import N_JUMP_SWITCHES, N_SWITCHES, N_TOOL_STATES, A, S, rhs, switches
 
 AUX_SIZE = int(A.SIZE)
 
-__all__ = ["STATUS", "STAT", "integrate_dopri5", "integrate_rk4"]
+__all__ = ["STATUS", "STAT", "PEAK", "integrate_dopri5", "integrate_rk4"]
 
 #: Return codes of the integrators.
 STATUS = {
@@ -44,6 +45,33 @@ class STAT(IntEnum):
     T_STOP = 6
     EVENT_RETRIES = 7
     SIZE = 8
+
+
+class PEAK(IntEnum):
+    """Indices of the extrema tracked over the measured window (``peaks`` array)."""
+
+    BIT_ACC_MAX = 0
+    BIT_ACC_MIN = 1
+    BODY_ACC_MAX = 2
+    BODY_ACC_MIN = 3
+    CUTTING_MAX = 4
+    SIZE = 5
+
+
+@nb.njit(cache=True, inline="always")
+def _track_peaks(dy, aux, peaks):
+    a = dy[S.V_BIT]
+    if a > peaks[PEAK.BIT_ACC_MAX]:
+        peaks[PEAK.BIT_ACC_MAX] = a
+    if a < peaks[PEAK.BIT_ACC_MIN]:
+        peaks[PEAK.BIT_ACC_MIN] = a
+    a = dy[S.V_BODY]
+    if a > peaks[PEAK.BODY_ACC_MAX]:
+        peaks[PEAK.BODY_ACC_MAX] = a
+    if a < peaks[PEAK.BODY_ACC_MIN]:
+        peaks[PEAK.BODY_ACC_MIN] = a
+    if aux[A.F_CUTTING] > peaks[PEAK.CUTTING_MAX]:
+        peaks[PEAK.CUTTING_MAX] = aux[A.F_CUTTING]
 
 
 # Dormand-Prince 5(4) tableau
@@ -101,9 +129,11 @@ def _count_onsets(sw_old, sw_new, t_new, onset_times, stats):
 @nb.njit(cache=True)
 def _sample(t, y, p, minv, hk, hc, j, out_y, out_dy, out_aux, dy, aux, work):
     rhs(t, y, p, minv, hk, hc, dy, aux, work)
-    out_y[j, :] = y
-    out_dy[j, :] = dy
-    out_aux[j, :] = aux
+    for i in range(y.shape[0]):
+        out_y[i, j] = y[i]
+        out_dy[i, j] = dy[i]
+    for i in range(aux.shape[0]):
+        out_aux[i, j] = aux[i]
 
 
 @nb.njit(cache=True)
@@ -128,19 +158,21 @@ def integrate_dopri5(
     t_count0,
     max_steps,
     onset_times,
+    peaks,
     stats,
 ):
     """Integrate from ``t0`` to the last sample time ``t_out0 + (n_out - 1) dt_out``.
 
     Error control: ``err = rms(e_i / (rtol (scale_i + rel_weight_i max|y_i|)))``.
-    A step over which a switching function changes sign is shortened to end just past
-    the first change (located on the dense output by regula falsi), so contact onsets
-    and orifice edges are resolved rather than smeared over a long step. Onsets of the
+    A step over which a switching function changes sign is shortened to end just
+    before the first change (located on the dense output by Illinois regula falsi),
+    which is then crossed by a step of at most ``h_event_min``, so contact onsets and
+    releases and the orifice edges are resolved rather than smeared over a long step. Onsets of the
     three contact pairs after ``t_count0`` are counted in ``stats``; the times of the
     striker-bolt onsets go to ``onset_times`` (as many as it holds).
     """
     ns = y0.shape[0]
-    n_out = out_y.shape[0]
+    n_out = out_y.shape[1]
     t_end = t_out0 + (n_out - 1) * dt_out
     nhand = max(minv.shape[0], 1)
     work = np.empty(nhand)
@@ -178,6 +210,7 @@ def integrate_dopri5(
     h = min(h_init, h_max)
     h_resume = -1.0  # step proposal saved while a step is cut short at a switch
     last_rejected = False
+    err_old = 1e-4
     steps = 0
     while t < t_end:
         if steps >= max_steps:
@@ -235,26 +268,48 @@ def integrate_dopri5(
                 D1 * k1[i] + D3 * k3[i] + D4 * k4[i] + D5 * k5[i] + D6 * k6[i] + D7 * k7[i]
             )
         switches(ynew, p, sw_new)
-        theta_first = 2.0
+        # Locate the first switch on the dense output (Illinois regula falsi). Where the
+        # right-hand side jumps (the first N_JUMP_SWITCHES: a contact releasing under
+        # damper tension drops C*v to zero, the seating bushing drops the spring
+        # preload) land just *before* it, since a step ending past the jump would see
+        # the new branch in its last stages, and cross it with a step of at most
+        # h_event_min. At a kink (orifice rims, P_UC = P_a) end just past it.
+        before_first = 2.0
+        after_first = 2.0
+        jump_first = False
         for k in range(N_SWITCHES):
             if (sw_old[k] > 0.0) != (sw_new[k] > 0.0):
                 lo, hi = 0.0, 1.0
                 f_lo, f_hi = sw_old[k], sw_new[k]
-                th = 1.0
-                for _ in range(4):  # regula falsi on the dense interpolant
-                    th = lo + (hi - lo) * f_lo / (f_lo - f_hi)
+                side = 0
+                for _ in range(8):
+                    th = (lo * f_hi - hi * f_lo) / (f_hi - f_lo)
                     _dense(y, r2, r3, r4, r5, th, yint)
                     switches(yint, p, sw_mid)
                     f_mid = sw_mid[k]
                     if (f_mid > 0.0) == (f_lo > 0.0):
                         lo, f_lo = th, f_mid
+                        if side == -1:
+                            f_hi *= 0.5
+                        side = -1
                     else:
                         hi, f_hi = th, f_mid
-                th = hi
-                if th < theta_first:
-                    theta_first = th
-        if theta_first <= 1.0:
-            h_cut = theta_first * h * (1.0 + 1e-3) + h_event_min
+                        if side == 1:
+                            f_lo *= 0.5
+                        side = 1
+                    if (hi - lo) * h < h_event_min:
+                        break
+                if hi < after_first:
+                    after_first = hi
+                    before_first = lo
+                    jump_first = k < N_JUMP_SWITCHES
+        if after_first <= 1.0:
+            if jump_first and before_first * h > h_event_min:
+                h_cut = before_first * h
+            elif jump_first:
+                h_cut = after_first * h + h_event_min
+            else:  # a kink, not a jump: ending just past it is accurate and cheaper
+                h_cut = after_first * h * (1.0 + 1e-3) + h_event_min
             if h_cut < h * (1.0 - 1e-6) and h > 2.0 * h_event_min:
                 if h_resume < 0.0:
                     h_resume = h
@@ -271,14 +326,19 @@ def integrate_dopri5(
             stats[STAT.T_STOP] = t + h
             return 1
         t_new = t + h
+        if t_new > t_count0:
+            _count_onsets(sw_old, sw_new, t_new, onset_times, stats)
+            # k7 and aux hold the values at the step end: steps land just before the
+            # jumps, so this catches the extremes the sampling grid may fall beside
+            _track_peaks(k7, aux, peaks)
         while j < n_out and t_out0 + j * dt_out <= t_new * (1.0 + 1e-15):
             tj = t_out0 + j * dt_out
             theta = (tj - t) / h
             _dense(y, r2, r3, r4, r5, theta, yint)
             _sample(tj, yint, p, minv, hk, hc, j, out_y, out_dy, out_aux, dy, aux, work)
+            if tj >= t_count0:
+                _track_peaks(dy, aux, peaks)
             j += 1
-        if t_new > t_count0:
-            _count_onsets(sw_old, sw_new, t_new, onset_times, stats)
         stats[STAT.ACCEPTED] += 1
         t = t_new
         for i in range(ns):
@@ -286,7 +346,9 @@ def integrate_dopri5(
             k1[i] = k7[i]
         for k in range(N_SWITCHES):
             sw_old[k] = sw_new[k]
-        fac = min(10.0, max(0.2, 0.9 * max(err, 1e-10) ** -0.2))
+        # PI step-size control (Hairer, Nørsett & Wanner 1993, §IV.2; DOPRI5's beta = 0.04)
+        fac = min(10.0, max(0.2, 0.9 * max(err, 1e-10) ** -0.17 * err_old**0.04))
+        err_old = max(err, 1e-4)
         if last_rejected:
             fac = min(fac, 1.0)
         last_rejected = False
@@ -315,6 +377,7 @@ def integrate_rk4(
     out_aux,
     t_count0,
     onset_times,
+    peaks,
     stats,
 ):
     """Classical fixed-step RK4 with step ``dt_out / steps_per_sample``.
@@ -323,7 +386,7 @@ def integrate_rk4(
     adaptive solver (the thesis integrated with 1e-6 s steps, §3.3.3).
     """
     ns = y0.shape[0]
-    n_out = out_y.shape[0]
+    n_out = out_y.shape[1]
     h = dt_out / steps_per_sample
     n_lead = int(round((t_out0 - t0) / dt_out)) * steps_per_sample
     n_total = n_lead + (n_out - 1) * steps_per_sample
@@ -345,6 +408,8 @@ def integrate_rk4(
     for step in range(n_total):
         t = t0 + step * h
         rhs(t, y, p, minv, hk, hc, k1, aux, work)
+        if t >= t_count0:
+            _track_peaks(k1, aux, peaks)
         for i in range(ns):
             ytmp[i] = y[i] + 0.5 * h * k1[i]
         rhs(t + 0.5 * h, ytmp, p, minv, hk, hc, k2, aux, work)

@@ -16,10 +16,12 @@ from dataclasses import dataclass, field
 from functools import cached_property
 
 import numpy as np
+from scipy import fft as scipy_fft
+from scipy.fft import next_fast_len
 
 from ..kernel.hammer import N_TOOL_STATES, A, S
-from ..kernel.integrate import STAT, STATUS, integrate_dopri5, integrate_rk4
-from ..metrics import peak_down, peak_up, rms, weighted_rms
+from ..kernel.integrate import PEAK, STAT, STATUS, integrate_dopri5, integrate_rk4
+from ..metrics import rms, weighted_rms
 from ..models.hammer import (
     P,
     ToolParameters,
@@ -239,7 +241,8 @@ def _revolution_grid(tool: ToolParameters, settings: SimulationSettings):
     rev = tool.revolution_s
     n_total = max(int(math.floor(settings.duration_s / rev + 1e-9)), 2)
     n_measured = min(max(int(round(settings.measure_s / rev)), 1), n_total - 1)
-    per_rev = max(int(round(settings.sample_rate_hz * rev)), 16)
+    # a 5-smooth count keeps every FFT of the measured record fast
+    per_rev = next_fast_len(max(int(math.ceil(settings.sample_rate_hz * rev)), 16), real=True)
     return n_total, n_measured, per_rev, rev / per_rev
 
 
@@ -280,11 +283,13 @@ def run(
     t_measure = (n_total - n_measured) * rev
     t_out0 = 0.0 if settings.record == "full" else t_measure
     n_out = int(round((t_end - t_out0) / dt)) + 1
-    out_y = np.empty((n_out, ns))
-    out_dy = np.empty((n_out, ns))
-    out_aux = np.empty((n_out, A.SIZE))
+    out_y = np.empty((ns, n_out))
+    out_dy = np.empty((ns, n_out))
+    out_aux = np.empty((A.SIZE, n_out))
     stats = np.zeros(STAT.SIZE)
     onset_times = np.zeros(64 * n_measured + 64)
+    peaks = np.full(PEAK.SIZE, np.inf)
+    peaks[[PEAK.BIT_ACC_MAX, PEAK.BODY_ACC_MAX, PEAK.CUTTING_MAX]] = -np.inf
     y0 = np.ascontiguousarray(initial.state, dtype=np.float64)
     if settings.method == "dopri5":
         scale, rel = _error_scales(n_hand)
@@ -309,6 +314,7 @@ def run(
             t_measure,
             settings.max_steps,
             onset_times,
+            peaks,
             stats,
         )
     else:
@@ -328,6 +334,7 @@ def run(
             out_aux,
             t_measure,
             onset_times,
+            peaks,
             stats,
         )
     if status != 0:
@@ -341,14 +348,15 @@ def run(
     window = slice(first, first + n_measured * per_rev)
     n_onsets = min(int(stats[STAT.STRIKER_BOLT_ONSETS]), onset_times.size)
     metrics, regime = _reduce(
-        out_y,
-        out_dy,
-        out_aux,
+        out_y.T,  # (samples, channels) views of the channel-major records
+        out_dy.T,
+        out_aux.T,
         window,
         per_rev,
         dt,
         stats,
         onset_times[:n_onsets],
+        peaks,
         n_measured,
         rev,
         hand,
@@ -364,13 +372,13 @@ def run(
         metrics=metrics,
         regime=regime,
         times_s=times,
-        states=out_y,
-        derivatives=out_dy,
-        aux=out_aux,
+        states=out_y.T,
+        derivatives=out_dy.T,
+        aux=out_aux.T,
         hand_coordinates=tuple(hand.coordinate_names),
         stats=stats_dict,
         initial_state=initial,
-        final_state=out_y[-1].copy(),
+        final_state=out_y[:, -1].copy(),
         final_crank_phase_rad=float(
             (tool.crank_speed_rad_s * t_end + initial.crank_phase_rad) % (2 * math.pi)
         ),
@@ -385,7 +393,8 @@ def run(
 
 
 def _reduce(
-    out_y, out_dy, out_aux, window, per_rev, dt, stats, onset_times, n_measured, rev, hand, settings
+    out_y, out_dy, out_aux, window, per_rev, dt, stats, onset_times, peaks, n_measured, rev, hand,
+    settings,
 ):
     """Metrics over the measured revolutions and the regime label.
 
@@ -401,7 +410,6 @@ def _reduce(
     bit_acc = dy[:, S.V_BIT]
     handle_acc = dy[:, S.V_BODY]
     pressure = y[:, S.PRESSURE]
-    cutting = aux[:, A.F_CUTTING]
     m: dict[str, float] = {}
     m["p_uc_max_pa"] = float(pressure.max())
     m["p_uc_min_pa"] = float(pressure.min())
@@ -412,14 +420,14 @@ def _reduce(
     m["striker_bolt_impacts_per_rev"] = blows / n_measured
     m["striker_bolt_contacts_per_rev"] = stats[STAT.STRIKER_BOLT_ONSETS] / n_measured
     m["bolt_body_impacts_per_rev"] = stats[STAT.BOLT_BODY_ONSETS] / n_measured
-    m["bit_acc_peak_down_m_s2"] = peak_down(bit_acc)
-    m["bit_acc_peak_up_m_s2"] = peak_up(bit_acc)
+    m["bit_acc_peak_down_m_s2"] = max(0.0, float(peaks[PEAK.BIT_ACC_MAX]))
+    m["bit_acc_peak_up_m_s2"] = max(0.0, -float(peaks[PEAK.BIT_ACC_MIN]))
     m["bit_acc_rms_m_s2"] = rms(bit_acc)
     m["handle_acc_rms_m_s2"] = rms(handle_acc)
     m["handle_acc_hw_rms_m_s2"] = weighted_rms(handle_acc, fs)
-    m["handle_acc_peak_down_m_s2"] = peak_down(handle_acc)
-    m["handle_acc_peak_up_m_s2"] = peak_up(handle_acc)
-    m["cutting_force_peak_n"] = float(cutting.max())
+    m["handle_acc_peak_down_m_s2"] = max(0.0, float(peaks[PEAK.BODY_ACC_MAX]))
+    m["handle_acc_peak_up_m_s2"] = max(0.0, -float(peaks[PEAK.BODY_ACC_MIN]))
+    m["cutting_force_peak_n"] = float(peaks[PEAK.CUTTING_MAX])
     m["orifice_open_max"] = float(aux[:, A.ORIFICE_OPEN].max())
     n = len(hand.coordinate_names)
     for segment, name in SEGMENT_METRICS.items():
@@ -455,8 +463,8 @@ def _fundamental_hz(signal: np.ndarray, fs: float) -> float:
     higher harmonics of impact signals that fool a plain spectral-peak pick.
     """
     x = signal - signal.mean()
-    spectrum = np.fft.rfft(x)
-    acf = np.fft.irfft(np.abs(spectrum) ** 2, n=x.size)
+    spectrum = scipy_fft.rfft(x)
+    acf = scipy_fft.irfft(np.abs(spectrum) ** 2, n=x.size)
     if acf[0] <= 0.0:
         return 0.0
     acf /= acf[0]
@@ -514,18 +522,21 @@ def _cycle_spread(y, dy, aux, per_rev, n_measured) -> tuple[float, float]:
     return spread, drift
 
 
-def _state_repeat_error(out_y: np.ndarray, window: slice, per_rev: int) -> float:
+def _state_repeat_error(states: np.ndarray, window: slice, per_rev: int) -> float:
     """Largest change of a state over the last revolution relative to its range in the
     measured window (body position excluded: it drifts with the hand-arm's slow modes;
-    striker, bolt and bit taken relative to the body)."""
-    last = min(window.stop, out_y.shape[0] - 1)
+    striker, bolt and bit taken relative to the body). ``states`` is (samples, states)."""
+    last = min(window.stop, states.shape[0] - 1)
     prev = last - per_rev
-    rel = out_y.copy()[[prev, last]]
-    span = out_y[window].copy()
-    rel[:, 1:4] -= rel[:, [0]]
-    span[:, 1:4] -= span[:, [0]]
+    span = states[window]
     rng = span.max(axis=0) - span.min(axis=0)
-    change = np.abs(rel[1] - rel[0]) / np.where(rng > 0.0, rng, 1.0)
+    change = np.abs(states[last] - states[prev])
+    relative = span[:, 1:4] - span[:, [0]]
+    rng[1:4] = relative.max(axis=0) - relative.min(axis=0)
+    change[1:4] = np.abs(
+        (states[last, 1:4] - states[last, 0]) - (states[prev, 1:4] - states[prev, 0])
+    )
+    change = change / np.where(rng > 0.0, rng, 1.0)
     change[0] = 0.0
     return float(change.max())
 
