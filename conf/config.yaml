@@ -7,7 +7,10 @@ defaults:
   - glove: none
   - workpiece: energy_dissipator
   - solver: dopri5
+  - study: single
   - _self_
+
+rerun: "off"     # off | save (an .rrd in the run directory) | spawn (open the viewer)
 
 hydra:
   run:
@@ -17,3 +20,6 @@ hydra:
     subdir: ${hydra.job.num}
   job:
     chdir: false
+  callbacks:
+    collect:
+      _target_: hammerstudy.app.callbacks.CollectSweep

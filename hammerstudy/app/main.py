@@ -1,22 +1,34 @@
 """The Hydra entry point: ``python -m hammerstudy [overrides]``.
 
-Composes ``conf/config.yaml`` (tool, hand-arm, glove, workpiece and solver groups),
-runs one simulation, prints its metrics beside the thesis's nominal values and writes
-``metrics.json`` into the run directory that Hydra creates under ``outputs/``.
+Composes ``conf/config.yaml`` (tool, hand-arm, glove, workpiece, solver and study
+groups) and runs what ``study`` asks for:
+
+* ``study=single`` (default): one simulation; prints its metrics (beside the thesis's
+  nominal values when the tool, hand and workpiece are nominal), writes
+  ``metrics.json`` and a one-row Parquet store into the run directory, and with
+  ``rerun=save`` the time series as ``run.rrd`` (``rerun=spawn`` opens the viewer).
+  In a multirun (``-m``) every job adds its row to the sweep directory's store and
+  the sweep is collected into ``results.parquet`` when it ends (also when jobs failed).
+* ``study=grid|sobol|morris``: a design from a study file (``study.design=...``), run
+  inside this one job (:mod:`hammerstudy.app.studies`).
+* ``study=chapter4``: the thesis's Tables 4.3-4.14 beside ours.
 """
 
 from __future__ import annotations
 
 import json
 import logging
+import math
 import sys
 from pathlib import Path
 
 import hydra
 from hydra.core.hydra_config import HydraConfig
+from hydra.types import RunMode
 from omegaconf import DictConfig
 
 from ..study.simulate import SimulationError
+from ..study.store import RunStore, record_failure, record_from_result
 from .build import build_case, run_case
 from .compose import CONF_DIR
 from .schema import ConfigRangeError, register_schemas
@@ -38,15 +50,18 @@ NOMINAL_THESIS = {
     "cutting_force_peak_n": 3755.85,
 }
 
+_DEBUG = False
+_USER_ERRORS = (ConfigRangeError, ValueError, SimulationError)
+
 
 def format_metrics(
     metrics: dict[str, float], regime: str, reference: dict[str, float] | None
 ) -> str:
     """A plain-text metrics table; with ``reference``, the thesis value and our error."""
-    lines = [
-        f"regime: {regime}",
-        f"{'metric':34s} {'ours':>14s}" + (f" {'thesis':>14s} {'error':>8s}" if reference else ""),
-    ]
+    header = f"{'metric':34s} {'ours':>14s}" + (
+        f" {'thesis':>14s} {'error':>8s}" if reference else ""
+    )
+    lines = [f"regime: {regime}", header]
     for name, value in metrics.items():
         line = f"{name:34s} {value:14.6g}"
         if reference and name in reference:
@@ -57,25 +72,85 @@ def format_metrics(
 
 
 def _is_nominal(overrides: list[str]) -> bool:
-    return all(o.startswith(("sim.", "solver=", "hydra")) for o in overrides)
+    return all(o.startswith(("sim.", "solver=", "hydra", "rerun", "study")) for o in overrides)
+
+
+def _group_choices() -> dict[str, str]:
+    choices = HydraConfig.get().runtime.choices
+    return {k: str(v) for k, v in choices.items() if not k.startswith("hydra") and v is not None}
+
+
+def _fail(error: BaseException) -> None:
+    if _DEBUG:
+        raise error
+    # SystemExit passes through Hydra's error reporting: one line, no traceback
+    print(f"hammerstudy: error: {error}", file=sys.stderr)
+    sys.exit(2)
 
 
 @hydra.main(config_path=str(CONF_DIR), config_name="config", version_base="1.3")
 def _main(cfg: DictConfig) -> float:
-    overrides = list(HydraConfig.get().overrides.task)
+    hydra_cfg = HydraConfig.get()
+    overrides = list(hydra_cfg.overrides.task)
+    kind = cfg.study.kind
+    try:
+        if kind in ("grid", "sobol", "morris"):
+            from .studies import run_study
+
+            root = run_study(cfg, overrides, _group_choices())
+            print(f"study store: {root}\nreport: {root / 'report.md'}")
+            return 0.0
+        if kind == "chapter4":
+            from .reports import main as reports_main
+
+            return float(reports_main(["chapter4", "--out", hydra_cfg.runtime.output_dir]))
+    except _USER_ERRORS as error:
+        _fail(error)
+    return _single(cfg, overrides, hydra_cfg)
+
+
+def _single(cfg: DictConfig, overrides: list[str], hydra_cfg) -> float:
+    out = Path(hydra_cfg.runtime.output_dir)
+    multirun = hydra_cfg.mode == RunMode.MULTIRUN
+    store = RunStore(Path(hydra_cfg.sweep.dir) if multirun else out)
+    study_id = Path(hydra_cfg.sweep.dir).name if multirun else "single"
+    index = int(hydra_cfg.job.num) if multirun else 0
     try:
         case = build_case(cfg)
         result = run_case(case, overrides)
-    except (ConfigRangeError, ValueError, SimulationError) as error:
-        if _DEBUG:
-            raise
-        # SystemExit passes through Hydra's error reporting: one line, no traceback
-        print(f"hammerstudy: error: {error}", file=sys.stderr)
-        sys.exit(2)
+    except _USER_ERRORS as error:
+        if not multirun:
+            _fail(error)
+        # a sweep goes on: the failed job is a row with its reason
+        kind = "diverged" if isinstance(error, SimulationError) else "invalid-input"
+        store.write_part(
+            [
+                record_failure(
+                    None,
+                    study_id=study_id,
+                    sample_index=index,
+                    error=error,
+                    kind=kind,
+                    group_choices=_group_choices(),
+                    overrides=overrides,
+                )
+            ]
+        )
+        log.error("job %d failed: %s", index, error)
+        return math.nan
     reference = NOMINAL_THESIS if _is_nominal(overrides) else None
     print(format_metrics(result.metrics, result.regime, reference))
-    out = Path(HydraConfig.get().runtime.output_dir)
-    record = {
+    record = record_from_result(
+        result,
+        study_id=study_id,
+        sample_index=index,
+        group_choices=_group_choices(),
+        overrides=overrides,
+    )
+    store.write_part([record])
+    if not multirun:
+        store.collect()
+    summary = {
         "regime": result.regime,
         "metrics": result.metrics,
         "config_hash": case.config_hash,
@@ -83,12 +158,21 @@ def _main(cfg: DictConfig) -> float:
         "wall_time_s": result.wall_time_s,
         "solver_stats": result.stats,
     }
-    (out / "metrics.json").write_text(json.dumps(record, indent=2, default=float))
+    (out / "metrics.json").write_text(json.dumps(summary, indent=2, default=float))
+    if cfg.rerun != "off":
+        from ..study.rerun_log import log_series
+
+        path = out / "run.rrd" if cfg.rerun == "save" else None
+        log_series(
+            result.series,
+            path=path,
+            spawn=cfg.rerun == "spawn",
+            recording_name=f"{study_id}-{index}",
+        )
+        if path:
+            log.info("rerun recording: %s (open with: rerun %s)", path, path)
     log.info("run directory: %s", out)
     return float(result.metrics["handle_acc_hw_rms_m_s2"])
-
-
-_DEBUG = False
 
 
 def main() -> None:

@@ -18,7 +18,7 @@ from omegaconf import OmegaConf
 
 from ..study.hand_arm_report import BENT_ARM_OPTIONS, GLOVE_OPTION, HAV_OPTIONS, write_report
 from ..study.simulate import SimulationError
-from ..study.thesis import case_overrides, compare, thesis_rows
+from ..study.thesis import case_overrides, compare, thesis_rows, write_chapter4_report
 from .build import simulate
 from .build_hand_arm import hand_arm_from_overrides
 from .compose import compose
@@ -111,7 +111,8 @@ def main(argv: list[str] | None = None) -> int:
         writer = csv.DictWriter(handle, fieldnames=list(table[0]))
         writer.writeheader()
         writer.writerows(table)
-    print(f"\nwrote {path}")
+    report = write_chapter4_report(table, out)
+    print(f"\nwrote {path} and {report}")
     return 0
 
 

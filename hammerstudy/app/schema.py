@@ -69,8 +69,15 @@ def check_value(name: str, value: Any, meta: dict) -> None:
     if meta.get("low") is None and meta.get("high") is None:
         return
     try:
-        check_range(name, value, low=meta["low"], high=meta["high"], open_low=meta["open_low"],
-                    open_high=meta["open_high"], unit=meta.get("unit", ""))
+        check_range(
+            name,
+            value,
+            low=meta["low"],
+            high=meta["high"],
+            open_low=meta["open_low"],
+            open_high=meta["open_high"],
+            unit=meta.get("unit", ""),
+        )
     except ValueError as error:
         raise ConfigRangeError(str(error)) from None
 
@@ -200,6 +207,7 @@ def _register_tool_schemas(cs: ConfigStore) -> None:
     cs.store(group="tool", name="tool_schema", node=ToolSchema)
     cs.store(group="workpiece", name="workpiece_schema", node=WorkpieceSchema)
     cs.store(group="solver", name="solver_schema", node=SolverSchema, package="sim")
+    cs.store(group="study", name="study_schema", node=StudySchema)
     cs.store(name="config_schema", node=ConfigSchema)
 
 
@@ -280,11 +288,37 @@ class SolverSchema:
 
 
 @dataclass
+class StudySchema:
+    """What a job runs (conf/study/*.yaml): one simulation, a design or the thesis.
+
+    ``design`` names a study file in ``studies/`` (``studies/<design>.yaml``) or a path.
+    """
+
+    kind: str = ranged(choices=("single", "grid", "sobol", "morris", "chapter4"))
+    design: str = ""
+    name: str = ""
+    n: int = ranged(2, 2**20, default=1024)
+    second_order: bool = False
+    levels: int = ranged(2, 64, default=3)
+    trajectories: int = ranged(2, 10000, default=16)
+    seed: int = ranged(0, 2**32 - 1, default=20141)
+    n_jobs: int = ranged(-1, 256, default=2)
+    num_resamples: int = ranged(10, 100000, default=1000)
+    conf_level: float = ranged(0.5, 1.0, open_high=True, default=0.95)
+    impute: str = ranged(choices=("none", "mean", "median"), default="none")
+    store_dir: str = "outputs/studies"
+    progress: bool = True
+
+
+@dataclass
 class ConfigSchema:
-    """The top-level configuration: one field per config group."""
+    """The top-level configuration: one field per config group, and the recording."""
 
     tool: ToolSchema = MISSING
     hav: Any = MISSING
     glove: GloveSchema = MISSING
     workpiece: WorkpieceSchema = MISSING
     sim: SolverSchema = MISSING
+    study: StudySchema = MISSING
+    #: ``off``, ``save`` (an .rrd in the run directory) or ``spawn`` (open the viewer)
+    rerun: str = ranged(choices=("off", "save", "spawn"), default="off")

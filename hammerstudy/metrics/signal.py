@@ -82,7 +82,9 @@ def rms(values) -> float:
         r.m.s. value, in the unit of ``values``.
     """
     array = _require_signal(values, "values")
-    return float(math.sqrt(np.dot(array, array) / array.size))
+    # numpy's pairwise summation, not a BLAS dot: the result must not depend on the
+    # number of BLAS threads of the process (studies compare runs across workers)
+    return float(math.sqrt(np.mean(np.square(array))))
 
 
 def peak_down(values) -> float:

@@ -386,10 +386,10 @@ def weighted_rms(acc_m_s2, fs_hz: float, method: str = "fft") -> float:
         _, power_weights = _cached_fft_weights(acc.size, fs)
         spectrum = scipy.fft.rfft(acc)
         power = spectrum.real**2 + spectrum.imag**2
-        return float(math.sqrt(np.dot(power, power_weights)))
+        return float(math.sqrt(np.sum(power * power_weights)))  # pairwise, not BLAS
     if method == "filter":
         weighted = apply_wh_filter(acc_m_s2, fs_hz, periodic=True)
-        return float(math.sqrt(np.dot(weighted, weighted) / weighted.size))
+        return float(math.sqrt(np.mean(np.square(weighted))))  # pairwise, not BLAS
     raise ValueError(f"method = {method!r} is not supported: must be 'fft' or 'filter'")
 
 

@@ -14,6 +14,7 @@ import csv
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+from pathlib import Path
 
 from ..data import thesis_tables_csv
 
@@ -186,3 +187,69 @@ def compare(
         )
         out.append(record)
     return out
+
+
+TABLE_TITLES = {
+    "4.3": "Peak handle acceleration by hand-arm model",
+    "4.4": "Peak tool-bit acceleration by hand-arm model",
+    "4.5": "Handle r.m.s. acceleration by hand-arm model",
+    "4.6": "Orifice diameter",
+    "4.7": "Tool-body mass",
+    "4.8": "Striker mass",
+    "4.9": "Impact-bolt mass",
+    "4.10": "Tool-bit mass",
+    "4.11": "Anti-vibration glove (segment r.m.s., unweighted)",
+    "4.12": "Push force",
+    "4.13": "Blow rate",
+    "4.14": "Workpiece properties",
+}
+
+
+def write_chapter4_report(rows: list[dict], out_dir, *, note: str = "") -> Path:
+    """``chapter4.md``: every Chapter-4 table of the thesis beside ours.
+
+    ``rows`` are :func:`compare` records (with ``regime`` and ``overrides`` added by the
+    caller). Each table shows thesis, ours, the error, both changes from the table's
+    nominal case and whether their directions agree; rows MODEL.md lists as
+    irreproducible are marked, not left out.
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    judged = [r for r in rows if r["direction_agrees"] is not None]
+    agree = sum(bool(r["direction_agrees"]) for r in judged)
+    within5 = sum(abs(r["error_pct"]) <= 5.0 for r in rows)
+    lines = [
+        "# Wang (2014) Chapter 4 beside hammerstudy",
+        "",
+        f"{len(rows)} thesis values; {within5} within 5 % of ours; changes from the "
+        f"table's nominal case agree in direction for {agree} of {len(judged)}.",
+        "Direction: *agrees* when both changes have the same sign or both are within "
+        "0.5 %. *(known)*: MODEL.md reports that no reading of the equations reproduces "
+        "this row (1300 bpm, Tables 4.9-4.10, push force) or it is a laboratory value.",
+    ]
+    if note:
+        lines += ["", note]
+    for table in sorted({r["table"] for r in rows}, key=lambda t: tuple(map(int, t.split(".")))):
+        lines += [
+            "",
+            f"## Table {table}: {TABLE_TITLES.get(table, '')}",
+            "",
+            "| case | quantity | thesis | ours | error | Δ thesis | Δ ours | direction | regime |",
+            "|---|---|---:|---:|---:|---:|---:|---|---|",
+        ]
+        for r in (r for r in rows if r["table"] == table):
+            change = [
+                ("" if math.isnan(v) else f"{v:+.1f} %")
+                for v in (r["thesis_change_pct"], r["our_change_pct"])
+            ]
+            direction = {True: "agrees", False: "**differs**", None: ""}[r["direction_agrees"]]
+            if r["known_disagreement"]:
+                direction += " (known)"
+            lines.append(
+                f"| {r['case']} | {r['quantity']} | {r['thesis']:.6g} | {r['ours']:.6g} | "
+                f"{r['error_pct']:+.1f} % | {change[0]} | {change[1]} | {direction} | "
+                f"{r.get('regime', '')} |"
+            )
+    path = out / "chapter4.md"
+    path.write_text("\n".join(lines) + "\n")
+    return path

@@ -1,0 +1,321 @@
+"""Design studies inside one Hydra job: ``study=grid``, ``study=sobol``, ``study=morris``.
+
+A design row is not a Hydra job (Hydra costs 0.1-0.5 s a job, more than a run): the
+job reads a study file from ``studies/`` (``study.design=design_sensitivity``), samples
+the factors, runs the rows on ``study.n_jobs`` worker processes, streams every finished
+batch into the run store (``<study.store_dir>/<study id>/``), collects it into
+``results.parquet``, analyses it and writes the report beside it.
+
+Study file (YAML)::
+
+    description: ...
+    outputs: [handle_acc_hw_rms_m_s2, ...]     # metrics to analyse
+    overrides: []                              # applied to every row
+    factors:
+      tool.orifice_diameter_m: {relative: [0.6, 1.5]}   # x the composed value
+      tool.speed_bpm: [1300.0, 2600.0]                  # absolute
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import json
+import logging
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import yaml
+from omegaconf import DictConfig, OmegaConf
+
+from ..study.design import (
+    Factor,
+    check_power_of_two,
+    factors_from_spec,
+    grid_design,
+    morris_design,
+    row_overrides,
+    sobol_design,
+)
+from ..study.runner import run_design
+from ..study.simulate import METRIC_NAMES, SEGMENT_METRICS
+from ..study.store import RunStore, record_failure, record_from_result
+from .compose import CONF_DIR
+
+__all__ = ["StudyFile", "load_study_file", "study_factors", "run_study", "evaluate_row"]
+
+log = logging.getLogger("hammerstudy")
+
+#: Where study files live: ``studies/`` beside ``conf/``.
+STUDIES_DIR = CONF_DIR.parent / "studies"
+
+KNOWN_METRICS = tuple(METRIC_NAMES) + tuple(SEGMENT_METRICS.values())
+
+
+@dataclass(frozen=True)
+class StudyFile:
+    name: str
+    path: Path
+    description: str
+    outputs: tuple[str, ...]
+    overrides: tuple[str, ...]
+    factors: dict
+
+
+def load_study_file(design: str) -> StudyFile:
+    """Read ``studies/<design>.yaml`` (or the path ``design``) and check its fields."""
+    if not design:
+        raise ValueError(
+            "study.design is empty: name a study file in studies/ "
+            f"(available: {', '.join(available_study_files())})"
+        )
+    path = Path(design)
+    if path.suffix not in (".yaml", ".yml"):
+        path = STUDIES_DIR / f"{design}.yaml"
+    if not path.is_file():
+        raise ValueError(
+            f"study.design = {design!r}: no study file {path} "
+            f"(available: {', '.join(available_study_files())})"
+        )
+    try:
+        data = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as error:
+        raise ValueError(f"study file {path} is not valid YAML: {error}") from None
+    if not isinstance(data, dict):
+        raise ValueError(f"study file {path}: expected a mapping with factors and outputs")
+    unknown = set(data) - {"description", "outputs", "overrides", "factors"}
+    if unknown:
+        raise ValueError(
+            f"study file {path}: unknown field(s) {sorted(unknown)}; allowed: "
+            "description, outputs, overrides, factors"
+        )
+    outputs = tuple(data.get("outputs") or ())
+    for metric in outputs:
+        if metric not in KNOWN_METRICS:
+            raise ValueError(
+                f"study file {path}: unknown metric {metric!r} in outputs: "
+                f"available metrics are {', '.join(KNOWN_METRICS)}"
+            )
+    if not data.get("factors"):
+        raise ValueError(f"study file {path}: no factors")
+    return StudyFile(
+        path.stem,
+        path,
+        str(data.get("description", "")),
+        outputs,
+        tuple(data.get("overrides") or ()),
+        dict(data["factors"]),
+    )
+
+
+def available_study_files() -> list[str]:
+    return sorted(p.stem for p in STUDIES_DIR.glob("*.yaml"))
+
+
+def study_factors(study_file: StudyFile, cfg: DictConfig) -> list[Factor]:
+    """Factors with absolute bounds: ``relative`` ranges times the composed value."""
+    spec = {}
+    for name, body in study_file.factors.items():
+        if isinstance(body, dict) and "relative" in body:
+            nominal = OmegaConf.select(cfg, name, default=None)
+            if not isinstance(nominal, int | float) or isinstance(nominal, bool):
+                raise ValueError(
+                    f"factors.{name}: no numeric config value to scale "
+                    f"(study file {study_file.path})"
+                )
+            low, high = body["relative"]
+            rest = {k: v for k, v in body.items() if k != "relative"}
+            spec[name] = {"low": float(low) * nominal, "high": float(high) * nominal, **rest}
+        else:
+            if OmegaConf.select(cfg, name, default=None) is None:
+                raise ValueError(
+                    f"factors.{name}: not a key of the configuration (study file {study_file.path})"
+                )
+            spec[name] = body
+    return factors_from_spec(spec)
+
+
+def evaluate_row(
+    index: int, row: dict, *, base_overrides: tuple[str, ...], study_id: str, group_choices: dict
+) -> dict:
+    """Run one design row in a worker and return its store record (failures included)."""
+    from . import build  # imported in the worker
+
+    overrides = [*base_overrides, *row_overrides(row)]
+    try:
+        result = build.simulate(overrides)
+    except Exception as error:  # noqa: BLE001 - every failure becomes a row
+        kind = "diverged" if type(error).__name__ == "SimulationError" else "exception"
+        return record_failure(
+            None,
+            study_id=study_id,
+            sample_index=index,
+            error=error,
+            kind=kind,
+            group_choices=group_choices,
+            overrides=overrides,
+        )
+    record = record_from_result(
+        result,
+        study_id=study_id,
+        sample_index=index,
+        group_choices=group_choices,
+        overrides=overrides,
+    )
+    record.pop("kind", None)
+    return record
+
+
+def _normalise(records: list[dict], study_id: str, group_choices: dict) -> list[dict]:
+    """Runner failure records (a crashed worker) become store rows too."""
+    out = []
+    for rec in records:
+        if "run_id" in rec:
+            rec = {k: v for k, v in rec.items() if k != "kind"}
+            out.append(rec)
+        else:
+            out.append(
+                record_failure(
+                    None,
+                    study_id=study_id,
+                    sample_index=rec["sample_index"],
+                    error=rec.get("error") or "worker failed",
+                    kind=rec.get("kind") or "crash",
+                    group_choices=group_choices,
+                )
+            )
+    return out
+
+
+def _study_id(kind: str, study_file: StudyFile, cfg: DictConfig, base: tuple[str, ...]) -> str:
+    text = json.dumps(
+        {
+            "kind": kind,
+            "design": study_file.name,
+            "study": OmegaConf.to_container(cfg.study, resolve=True),
+            "base": list(base),
+            "file": study_file.path.read_text(),
+        },
+        sort_keys=True,
+    )
+    return f"{kind}-{study_file.name}-{hashlib.sha256(text.encode()).hexdigest()[:8]}"
+
+
+def run_study(cfg: DictConfig, overrides: list[str], group_choices: dict) -> Path:
+    """Run the design study of ``cfg.study`` and write its store and report."""
+    study = cfg.study
+    study_file = load_study_file(study.design)
+    factors = study_factors(study_file, cfg)
+    base = tuple(o for o in overrides if not o.lstrip("+~").startswith(("study", "rerun", "hydra")))
+    base = (*study_file.overrides, *base)
+    problem = samples = None
+    if study.kind == "grid":
+        rows = grid_design(factors, study.levels)
+    elif study.kind == "sobol":
+        check_power_of_two(study.n, field="study.n")
+        problem, samples, rows = sobol_design(
+            factors, study.n, study.seed, calc_second_order=study.second_order
+        )
+    else:
+        problem, samples, rows = morris_design(
+            factors, study.trajectories, study.levels, seed=study.seed
+        )
+    study_id = study.name or _study_id(study.kind, study_file, cfg, base)
+    root = Path(study.store_dir) / study_id
+    store = RunStore(root, config_yaml=OmegaConf.to_yaml(cfg))
+    log.info(
+        "study %s: %d runs of %s on %d workers -> %s",
+        study_id,
+        len(rows),
+        study_file.name,
+        study.n_jobs,
+        root,
+    )
+    evaluate = functools.partial(
+        evaluate_row, base_overrides=base, study_id=study_id, group_choices=group_choices
+    )
+    records = run_design(
+        rows,
+        evaluate,
+        n_jobs=study.n_jobs,
+        progress=study.progress,
+        desc=study_id,
+        on_result=lambda batch: store.write_part(_normalise(batch, study_id, group_choices)),
+    )
+    store.collect()
+    failed = sum(r.get("status") == "failed" for r in records)
+    log.info("study %s: %d runs, %d failed", study_id, len(records), failed)
+    _analyse(study, study_file, factors, problem, samples, store, study_id, root)
+    return root
+
+
+def _analyse(study, study_file, factors, problem, samples, store, study_id, root: Path) -> None:
+    from ..study import report as report_module
+    from ..study.sensitivity import analyze_morris, analyze_sobol, convergence
+
+    frame = store.read(study_id).sort_values("sample_index")
+    outputs = list(study_file.outputs) or ["handle_acc_hw_rms_m_s2"]
+    report_module.check_metrics(outputs, [c for c in frame.columns if c in KNOWN_METRICS])
+    failed = int((frame["status"] == "failed").sum())
+    weak = frame.loc[frame["status"] == "weak-regime", "regime"].value_counts().to_dict()
+    extra = []
+    if weak:
+        extra.append(
+            f"**{sum(weak.values())} of {len(frame)} runs did not reach a settled working "
+            "cycle** (" + ", ".join(f"{k}: {v}" for k, v in weak.items()) + "). They are "
+            "kept in the analysis: the indices describe the tool as it behaves from the "
+            "chosen initial state, regime changes included. `sim.initial_state="
+            "continuation` starts every run from the settled nominal cycle instead."
+        )
+    if study.kind == "grid":
+        report_module.write_grid_report(
+            root,
+            frame,
+            factors=[f"cfg.{f.name}" for f in factors],
+            metrics=outputs,
+            variant=None,
+            title=f"Grid study {study_id}",
+        )
+        return
+    values = {
+        m: frame[m].to_numpy(dtype=float) if m in frame else np.full(len(frame), np.nan)
+        for m in outputs
+    }
+    if study.kind == "morris":
+        results = analyze_morris(problem, samples, values, seed=study.seed)
+        report_module.write_morris_report(
+            root, results, title=f"Morris screening {study_id}", study_id=study_id
+        )
+        return
+    impute = None if study.impute == "none" else study.impute
+    results = analyze_sobol(
+        problem,
+        values,
+        calc_second_order=study.second_order,
+        num_resamples=study.num_resamples,
+        conf_level=study.conf_level,
+        seed=study.seed,
+        impute=impute,
+    )
+    curves = {}
+    if study.n >= 32:
+        ns = [2**k for k in range(4, int(math.log2(study.n)) + 1)]
+        for metric, y in values.items():
+            if np.isfinite(y).all():
+                curves[metric] = convergence(
+                    problem, y, ns, seed=study.seed, calc_second_order=study.second_order
+                )
+    report_module.write_sobol_report(
+        root,
+        results,
+        convergence=curves,
+        title=f"Sobol' indices: {study_file.description}",
+        study_id=study_id,
+        n_base=study.n,
+        seed=study.seed,
+        n_failed=failed,
+        factors=factors,
+        extra_lines=extra,
+    )

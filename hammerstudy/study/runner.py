@@ -1,0 +1,380 @@
+"""Run the rows of a design in parallel, streaming results as they finish.
+
+:func:`run_design` maps a plain, picklable ``evaluate(sample_index, row) -> dict``
+over the rows with joblib's loky worker processes (or threads, or in-process). It
+knows nothing about Hydra or the model: the caller passes a module-level function
+(or a ``functools.partial`` of one) that builds and runs one case from a row.
+
+Guarantees
+----------
+* **Failure isolation** — an exception inside ``evaluate`` is caught in the worker
+  and returned as a failure record (``status="failed"``, ``error``, ``kind``); the
+  design carries on. A worker process that dies (segfault, OOM) fails the rows it
+  still owed with ``kind="WorkerCrash"`` instead of losing the finished ones.
+* **Streaming** — rows are evaluated in small batches; ``on_result`` receives each
+  finished batch (a list of records) in the parent as soon as it is back, so a store
+  can append it and an interrupted design keeps its finished rows.
+* **Determinism** — records are returned sorted by ``sample_index`` and contain only
+  what ``evaluate`` returned (no timings), and every row runs in a worker process with
+  single-threaded BLAS (``n_jobs=1`` included), so the same rows give bit-identical
+  records whatever ``n_jobs``, batch size or completion order. (Multi-threaded
+  OpenBLAS in the parent changes the last bits of the model's RMS metrics, which is
+  why ``n_jobs=1`` is not run in-process; ``backend="sequential"`` does that, for
+  debugging.)
+* **One compile per worker** — loky workers persist for the whole design (and are
+  reused by later designs), so numba compiles, or loads its cache, once per worker.
+* **No oversubscription** — workers run with BLAS/OpenMP/numba thread pools limited
+  to one thread: ``OMP_NUM_THREADS``, ``OPENBLAS_NUM_THREADS``, ``MKL_NUM_THREADS``,
+  ... are set in the workers' environment (joblib's reusable loky executor started
+  with that ``env``) before they import numpy.
+
+A progress bar with rate and ETA goes to stderr: tqdm when it is importable (it is not
+a dependency), otherwise a small throttled status line.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+import traceback
+import warnings
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from typing import Any, TextIO
+
+__all__ = ["run_design", "failure_record", "BACKENDS", "STATUS_OK", "STATUS_FAILED"]
+
+BACKENDS = ("loky", "threading", "sequential")
+STATUS_OK = "ok"
+STATUS_FAILED = "failed"
+
+Evaluate = Callable[[int, dict[str, Any]], Mapping[str, Any]]
+
+
+# --------------------------------------------------------------------------------------
+# worker side
+# --------------------------------------------------------------------------------------
+def failure_record(sample_index: int, exc: BaseException | str, kind: str | None = None) -> dict:
+    """The record of a row whose evaluation failed."""
+    if isinstance(exc, BaseException):
+        message = str(exc) or repr(exc)
+        tb = traceback.extract_tb(exc.__traceback__)
+        if tb:
+            last = tb[-1]
+            message = f"{message} (at {last.filename.rsplit('/', 1)[-1]}:{last.lineno})"
+        kind = kind or type(exc).__name__
+    else:
+        message = str(exc)
+    return {
+        "sample_index": int(sample_index),
+        "status": STATUS_FAILED,
+        "error": message,
+        "kind": kind or "Error",
+    }
+
+
+def _evaluate_one(evaluate: Evaluate, index: int, row: dict[str, Any]) -> dict[str, Any]:
+    try:
+        out = evaluate(index, dict(row))
+        if not isinstance(out, Mapping):
+            raise TypeError(f"evaluate returned {type(out).__name__}, expected a dict")
+    except Exception as exc:  # noqa: BLE001 - every failure becomes a record
+        return failure_record(index, exc)
+    record: dict[str, Any] = {
+        "sample_index": int(index),
+        "status": STATUS_OK,
+        "error": None,
+        "kind": None,
+    }
+    record.update(out)  # evaluate may report its own status/error/kind
+    record["sample_index"] = int(index)
+    return record
+
+
+def _evaluate_batch(
+    evaluate: Evaluate, batch: Sequence[tuple[int, dict[str, Any]]]
+) -> list[dict[str, Any]]:
+    """Worker task: evaluate a batch of ``(sample_index, row)`` pairs."""
+    return [_evaluate_one(evaluate, i, row) for i, row in batch]
+
+
+# --------------------------------------------------------------------------------------
+# progress
+# --------------------------------------------------------------------------------------
+def _fmt_duration(seconds: float) -> str:
+    if not math.isfinite(seconds):
+        return "--:--"
+    seconds = int(round(seconds))
+    h, rem = divmod(seconds, 3600)
+    m, s = divmod(rem, 60)
+    return f"{h}:{m:02d}:{s:02d}" if h else f"{m:02d}:{s:02d}"
+
+
+class _Progress:
+    """tqdm if available, else a throttled ``done/total rate ETA`` line on stderr."""
+
+    def __init__(self, total: int, enabled: bool, desc: str, stream: TextIO | None = None) -> None:
+        self.total = total
+        self.enabled = enabled and total > 0
+        self.desc = desc
+        self.stream = stream if stream is not None else sys.stderr
+        self.done = 0
+        self.failed = 0
+        self.t0 = time.perf_counter()
+        self._last = -math.inf
+        self._bar = None
+        if not self.enabled:
+            return
+        try:
+            from tqdm.auto import tqdm
+        except ImportError:
+            tqdm = None
+        if tqdm is not None and stream is None:
+            self._bar = tqdm(total=total, desc=desc, unit="run", file=self.stream, smoothing=0.1)
+        self._tty = bool(getattr(self.stream, "isatty", lambda: False)())
+        self._interval = 0.5 if self._tty else 10.0
+
+    def update(self, n: int, failed: int = 0) -> None:
+        self.done += n
+        self.failed += failed
+        if not self.enabled:
+            return
+        if self._bar is not None:
+            self._bar.update(n)
+            if failed:
+                self._bar.set_postfix(failed=self.failed, refresh=False)
+            return
+        now = time.perf_counter()
+        if now - self._last >= self._interval or self.done >= self.total:
+            self._last = now
+            self._write(now)
+
+    def line(self, now: float | None = None) -> str:
+        elapsed = (now if now is not None else time.perf_counter()) - self.t0
+        rate = self.done / elapsed if elapsed > 0 else math.nan
+        eta = (self.total - self.done) / rate if rate and rate > 0 else math.inf
+        pct = 100.0 * self.done / self.total if self.total else 100.0
+        fail = f", {self.failed} failed" if self.failed else ""
+        return (
+            f"{self.desc}: {self.done}/{self.total} ({pct:3.0f}%) "
+            f"{rate:.1f} run/s, elapsed {_fmt_duration(elapsed)}, ETA {_fmt_duration(eta)}{fail}"
+        )
+
+    def _write(self, now: float) -> None:
+        end = "" if self._tty else "\n"
+        prefix = "\r" if self._tty else ""
+        self.stream.write(f"{prefix}{self.line(now)}{end}")
+        self.stream.flush()
+
+    def close(self) -> None:
+        if not self.enabled:
+            return
+        if self._bar is not None:
+            self._bar.close()
+            return
+        if self._tty:
+            self._write(time.perf_counter())
+            self.stream.write("\n")
+            self.stream.flush()
+
+
+# --------------------------------------------------------------------------------------
+# parent side
+# --------------------------------------------------------------------------------------
+def _auto_batch_size(n_rows: int, n_jobs: int) -> int:
+    # ~8 batches per worker keeps the load balanced and the stream fine-grained, while
+    # batching amortises the ~ms dispatch cost of a ~0.1 s run; cap at 32 rows.
+    return max(1, min(32, math.ceil(n_rows / (8 * max(1, n_jobs)))))
+
+
+def _batches(
+    rows: Sequence[Mapping[str, Any]], indices: Sequence[int], size: int
+) -> Iterator[list[tuple[int, dict[str, Any]]]]:
+    for start in range(0, len(rows), size):
+        stop = min(start + size, len(rows))
+        yield [(indices[k], dict(rows[k])) for k in range(start, stop)]
+
+
+def run_design(
+    rows: Sequence[Mapping[str, Any]],
+    evaluate: Evaluate,
+    *,
+    n_jobs: int = 2,
+    on_result: Callable[[list[dict[str, Any]]], None] | None = None,
+    batch_size: int | None = None,
+    sample_indices: Sequence[int] | None = None,
+    progress: bool = True,
+    backend: str = "loky",
+    desc: str = "design",
+) -> list[dict[str, Any]]:
+    """Evaluate every row and return one record per row, sorted by ``sample_index``.
+
+    Parameters
+    ----------
+    rows
+        The design rows; a row's ``sample_index`` is its position in ``rows`` unless
+        ``sample_indices`` gives them (e.g. to rerun the failed rows of a design).
+    evaluate
+        ``evaluate(sample_index, row) -> dict`` of outputs; must be picklable unless
+        ``backend="sequential"`` (a module-level function or a ``functools.partial``
+        of one).
+        Its dict is merged into the record after ``sample_index``, ``status="ok"``,
+        ``error=None``, ``kind=None``; it may set those itself to report a soft failure.
+    n_jobs
+        Worker processes (``-1`` = all cores). ``1`` is one worker process, not this
+        one (see ``backend``).
+    on_result
+        Called in the parent with each finished batch of records, in completion order.
+    batch_size
+        Rows per worker task (default: about 8 tasks per worker, at most 32 rows).
+    progress
+        Show a progress bar with rate and ETA on stderr.
+    backend
+        ``"loky"`` (worker processes via joblib's reusable executor; ``n_jobs=1``
+        still uses one worker process so that every row sees the same single-threaded
+        BLAS), ``"threading"`` (joblib threads, for cheap GIL-releasing functions), or
+        ``"sequential"`` (this process, for debugging). The last two use this
+        process's BLAS threads, so the last bits of BLAS-dependent outputs may differ
+        from the loky runs.
+    """
+    rows = list(rows)
+    n = len(rows)
+    if sample_indices is None:
+        indices = list(range(n))
+    else:
+        indices = [int(i) for i in sample_indices]
+        if len(indices) != n or len(set(indices)) != n:
+            raise ValueError(
+                f"sample_indices must give {n} distinct indices, one per row, "
+                f"got {len(indices)} ({len(set(indices))} distinct)"
+            )
+    if n == 0:
+        return []
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
+    if backend == "sequential":
+        n_jobs = 1
+    if isinstance(n_jobs, bool) or not isinstance(n_jobs, int) or n_jobs == 0 or n_jobs < -1:
+        raise ValueError(f"n_jobs must be a positive integer or -1, got {n_jobs!r}")
+    from joblib import effective_n_jobs
+
+    if batch_size is None:
+        batch_size = _auto_batch_size(n, effective_n_jobs(n_jobs))
+    elif isinstance(batch_size, bool) or not isinstance(batch_size, int) or batch_size < 1:
+        raise ValueError(f"batch_size must be a positive integer, got {batch_size!r}")
+
+    records: dict[int, dict[str, Any]] = {}
+    bar = _Progress(n, progress, desc)
+
+    def accept(batch: list[dict[str, Any]]) -> None:
+        for rec in batch:
+            records[rec["sample_index"]] = rec
+        bar.update(len(batch), sum(r.get("status") == STATUS_FAILED for r in batch))
+        if on_result is not None:
+            on_result(batch)
+
+    try:
+        if backend == "sequential":
+            for batch in _batches(rows, indices, batch_size):
+                accept(_evaluate_batch(evaluate, batch))
+        else:
+            try:
+                if backend == "loky":
+                    n_workers = min(effective_n_jobs(n_jobs), math.ceil(n / batch_size))
+                    stream = _loky_stream(
+                        evaluate, _batches(rows, indices, batch_size), max(1, n_workers)
+                    )
+                else:
+                    stream = _threading_stream(
+                        evaluate, _batches(rows, indices, batch_size), n_jobs
+                    )
+                for batch in stream:
+                    accept(batch)
+            except Exception as exc:
+                if not _is_worker_crash(exc):
+                    raise
+                pending = [i for i in indices if i not in records]
+                warnings.warn(
+                    f"a worker process died ({type(exc).__name__}); {len(pending)} unfinished "
+                    "row(s) recorded as failed (kind='WorkerCrash'); rerun them",
+                    RuntimeWarning,
+                    stacklevel=2,
+                )
+                note = f"worker process died before this row finished: {exc}".splitlines()[0]
+                accept([failure_record(i, note, kind="WorkerCrash") for i in pending])
+    finally:
+        bar.close()
+
+    return [records[i] for i in sorted(indices)]
+
+
+#: Thread-pool variables pinned to 1 in workers (the list joblib's loky backend uses).
+_THREAD_VARS = (
+    "OMP_NUM_THREADS",
+    "OPENBLAS_NUM_THREADS",
+    "MKL_NUM_THREADS",
+    "BLIS_NUM_THREADS",
+    "VECLIB_MAXIMUM_THREADS",
+    "NUMBA_NUM_THREADS",
+    "NUMEXPR_NUM_THREADS",
+)
+
+
+def _threading_stream(
+    evaluate: Evaluate, batches: Iterator[list], n_jobs: int
+) -> Iterator[list[dict[str, Any]]]:
+    """``backend="threading"``: joblib threads in this process (cheap, GIL-releasing
+    evaluate functions), streamed as they complete."""
+    from joblib import Parallel, delayed
+
+    parallel = Parallel(
+        n_jobs=n_jobs, backend="threading", return_as="generator_unordered", batch_size=1
+    )
+    yield from parallel(delayed(_evaluate_batch)(evaluate, b) for b in batches)
+
+
+def _loky_stream(
+    evaluate: Evaluate, batches: Iterator[list], n_workers: int
+) -> Iterator[list[dict[str, Any]]]:
+    """Stream batches through joblib's reusable loky executor, as they complete.
+
+    Used for every ``n_jobs`` with the loky backend (rather than ``Parallel``, which
+    runs ``n_jobs=1`` in this process, whose BLAS may be multi-threaded and round
+    differently: last-bit differences in the model's RMS metrics). All workers get
+    the same single-thread environment, so switching ``n_jobs`` between designs only
+    resizes the pool instead of respawning it. At most ``2 n_workers`` batches are
+    in flight, so rows are pickled lazily and results stream back.
+    """
+    from concurrent.futures import FIRST_COMPLETED, wait
+
+    # joblib's factory shares loky's reusable-executor singleton with
+    # Parallel(backend="loky"); loky's plain get_reusable_executor must not be mixed in.
+    from joblib.executor import get_memmapping_executor
+
+    env = {var: "1" for var in _THREAD_VARS}
+    executor = get_memmapping_executor(n_workers, timeout=300, env=env)
+    pending: set = set()
+    try:
+        for batch in batches:
+            pending.add(executor.submit(_evaluate_batch, evaluate, batch))
+            if len(pending) >= 2 * n_workers:
+                done, pending = wait(pending, return_when=FIRST_COMPLETED)
+                for fut in done:
+                    yield fut.result()
+        while pending:
+            done, pending = wait(pending, return_when=FIRST_COMPLETED)
+            for fut in done:
+                yield fut.result()
+    finally:  # interrupted (Ctrl-C, crash, on_result error): drop what has not started
+        for fut in pending:
+            fut.cancel()
+
+
+def _is_worker_crash(exc: BaseException) -> bool:
+    try:
+        from joblib.externals.loky.process_executor import TerminatedWorkerError
+    except ImportError:  # pragma: no cover - loky is vendored by joblib
+        return False
+    from concurrent.futures.process import BrokenProcessPool
+
+    return isinstance(exc, TerminatedWorkerError | BrokenProcessPool)

@@ -1,0 +1,154 @@
+"""The Hydra app end to end: composition of every option, single runs, multiruns with
+the collect step, design studies, reruns and bad input at the command line."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from hammerstudy.app.build import build_case
+from hammerstudy.app.build_hand_arm import available_options
+from hammerstudy.app.compose import compose
+
+ROOT = Path(__file__).resolve().parents[1]
+SHORT = ["sim.duration_s=0.5", "sim.measure_s=0.2"]
+BENT_ARM = ("adewusi_6dof_p50", "adewusi_6dof_p75")
+
+
+def _cli(*args: str, timeout: float = 300.0) -> subprocess.CompletedProcess:
+    env = dict(os.environ, HYDRA_FULL_ERROR="0")
+    return subprocess.run(
+        [sys.executable, "-m", "hammerstudy", *args],
+        cwd=ROOT,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )
+
+
+@pytest.mark.parametrize("hav", available_options("hav"))
+@pytest.mark.parametrize("glove", available_options("glove"))
+def test_every_hand_and_glove_option_composes(hav, glove):
+    overrides = [f"hav={hav}", f"glove={glove}"]
+    if glove != "none" and hav not in BENT_ARM:
+        with pytest.raises(ValueError, match="glove"):
+            build_case(compose(overrides))
+        return
+    case = build_case(compose(overrides))
+    assert case.hand.push_n > 0
+    assert case.config["hav"]["kind"] in ("rigid", "one_dof", "serial_chain", "bent_arm")
+
+
+@pytest.mark.parametrize(
+    ("group", "option"),
+    [(g, o) for g in ("tool", "workpiece", "solver", "study") for o in available_options(g)],
+)
+def test_every_other_option_composes(group, option):
+    case = build_case(compose([f"{group}={option}"]))
+    assert case.config_hash
+
+
+def test_single_run_writes_metrics_store_and_rerun_recording(tmp_path):
+    done = _cli(*SHORT, "rerun=save", f"hydra.run.dir={tmp_path}")
+    assert done.returncode == 0, done.stderr
+    assert "handle_acc_hw_rms_m_s2" in done.stdout
+    summary = json.loads((tmp_path / "metrics.json").read_text())
+    assert summary["regime"] in ("working", "working_modulated", "not_settled")
+    frame = pd.read_parquet(tmp_path / "results.parquet")
+    assert len(frame) == 1 and frame["status"][0] in ("ok", "weak-regime")
+    assert frame["handle_acc_hw_rms_m_s2"][0] == pytest.approx(
+        summary["metrics"]["handle_acc_hw_rms_m_s2"]
+    )
+    assert (tmp_path / "run.rrd").stat().st_size > 10_000
+
+
+def test_multirun_collects_every_job_also_a_failed_one(tmp_path):
+    """A 2 x 2 sweep where one crank radius drives the piston into the striker: that
+    job fails with its reason, the others are stored, the collect step still runs."""
+    done = _cli(
+        "-m",
+        *SHORT,
+        "tool.crank_radius_m=0.01608,0.04",
+        "hav=iso10068_4dof,adewusi_6dof_p75",
+        f"hydra.sweep.dir={tmp_path}",
+    )
+    assert done.returncode == 0, done.stderr
+    frame = pd.read_parquet(tmp_path / "results.parquet").sort_values("sample_index")
+    assert len(frame) == 4
+    failed = frame[frame["status"] == "failed"]
+    assert len(failed) == 2
+    assert failed["error"].str.contains("non-physical").all()
+    assert set(failed["error_kind"]) == {"diverged"}
+    ok = frame[frame["status"] != "failed"]
+    assert set(ok["group.hav"]) == {"iso10068_4dof", "adewusi_6dof_p75"}
+    assert ok["handle_acc_hw_rms_m_s2"].notna().all()
+    assert not list((tmp_path / "parts").glob("*.parquet"))
+
+
+@pytest.fixture(scope="module")
+def small_design(tmp_path_factory):
+    path = tmp_path_factory.mktemp("studies") / "two_factors.yaml"
+    path.write_text(
+        "description: two factors\n"
+        "outputs: [handle_acc_hw_rms_m_s2, cutting_force_peak_n]\n"
+        "overrides: [sim.duration_s=0.5, sim.measure_s=0.2]\n"
+        "factors:\n"
+        "  tool.orifice_diameter_m: {relative: [0.9, 1.1]}\n"
+        "  tool.mass_striker_kg: [0.19, 0.21]\n"
+    )
+    return path
+
+
+def _sobol(design: Path, store: Path, *extra: str) -> pd.DataFrame:
+    done = _cli(
+        "study=sobol",
+        f"study.design={design}",
+        "study.n=4",
+        "study.name=test",
+        f"study.store_dir={store}",
+        "study.progress=false",
+        f"hydra.run.dir={store}/run",
+        *extra,
+    )
+    assert done.returncode == 0, done.stderr
+    return pd.read_parquet(store / "test" / "results.parquet").sort_values("sample_index")
+
+
+def test_sobol_study_end_to_end(small_design, tmp_path):
+    frame = _sobol(small_design, tmp_path)
+    assert len(frame) == 4 * (2 + 2)
+    assert frame["sample_index"].tolist() == list(range(16))
+    assert (frame["status"] != "failed").all()
+    report = tmp_path / "test" / "report.md"
+    assert report.is_file()
+    text = report.read_text()
+    assert "tool.orifice_diameter_m" in text and "handle_acc_hw_rms_m_s2" in text
+
+
+def test_study_results_do_not_depend_on_n_jobs_and_repeat(small_design, tmp_path):
+    metrics = ["handle_acc_hw_rms_m_s2", "cutting_force_peak_n", "p_uc_max_pa"]
+    two = _sobol(small_design, tmp_path / "a", "study.n_jobs=2")[metrics].to_numpy()
+    one = _sobol(small_design, tmp_path / "b", "study.n_jobs=1")[metrics].to_numpy()
+    assert (one == two).all()
+
+
+def test_bad_input_is_one_line_with_exit_code_2():
+    done = _cli("tool.mass_body_kg=-1")
+    assert done.returncode == 2
+    assert done.stderr.strip() == (
+        "hammerstudy: error: tool.mass_body_kg = -1.0 is out of range: must be > 0 kg"
+    )
+
+
+def test_unknown_study_file_lists_the_available_ones():
+    done = _cli("study=sobol", "study.design=no_such_study")
+    assert done.returncode == 2
+    assert "design_sensitivity" in done.stderr
+    assert "Traceback" not in done.stderr
