@@ -69,8 +69,7 @@ from scipy.integrate import solve_ivp
 import hammerstudy
 from hammerstudy.app import build as build_module
 from hammerstudy.kernel import hammer as kernel_hammer
-from hammerstudy.kernel.integrate import PEAK, STAT
-from hammerstudy.models.hammer import pack_parameters
+from hammerstudy.kernel.hammer import PEAK, STAT, pack_parameters
 from hammerstudy.study import simulate as simulate_module
 
 #: The benchmark case: the nominal configuration, 1 s simulated, metrics over 0.5 s.

@@ -15,11 +15,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, fields
-from enum import IntEnum
 
-import numpy as np
-
-from .hand_arm import HandArmModel
 from .validation import check_range
 
 __all__ = [
@@ -31,8 +27,6 @@ __all__ = [
     "spring_force_n",
     "bushing_position_m",
     "piston_position_m",
-    "P",
-    "pack_parameters",
 ]
 
 
@@ -271,129 +265,3 @@ def static_equilibrium(
         bolt_body_force_n=f_cb,
         spring_force_n=f_s,
     )
-
-
-class P(IntEnum):
-    """Indices into the kernel's flat parameter array (see :func:`pack_parameters`).
-
-    An ``IntEnum`` so the compiled kernel reads its members as compile-time constants."""
-
-    OMEGA = 0  # crank speed [rad/s]
-    CRANK_PHASE = 1  # crank angle at t = 0 [rad]
-    R = 2  # crank radius [m]
-    L_ROD = 3
-    A_UC = 4
-    A_UH = 5  # total orifice area [m^2]
-    D_UH = 6
-    L_UH = 7
-    L_SP_MIN = 8
-    L_SU = 9
-    L_BS_MIN = 10
-    L_BC_MIN = 11
-    L_TB_MIN = 12
-    L_CBC_MAX = 13
-    L_UCD = 14
-    L_CB = 15
-    F_S_MIN = 16
-    K_S = 17
-    M_C = 18  # body mass plus the hand's contact (tissue) mass [kg]
-    M_S = 19
-    M_B = 20
-    M_T = 21
-    C_FS = 22
-    C_FT = 23
-    K_SB = 24
-    C_SB = 25
-    K_BT = 26
-    C_BT = 27
-    K_CB = 28
-    C_CB = 29
-    P_A = 30
-    RHO_A = 31
-    GAMMA = 32
-    G = 33
-    CHOKED = 34  # 1.0: choked-flow option on
-    CLIP = 35  # 1.0: contact forces clipped at zero
-    LEAK_AREA = 36
-    K_E = 37
-    K_P = 38
-    C_P = 39
-    TIP_SEPARATION = 40
-    F_PUSH = 41
-    BODY_MASS_ONLY = 42  # M_C without the contact mass: weight term [kg]
-    HANDLE_REF = 43  # absolute body position where the hand's deviation is zero [m]
-    PISTON_RUNNING = 44  # 0.0 stops the piston (checks)
-    N_HAND = 45  # number of internal hand-arm coordinates
-    SIZE = 46
-
-
-def pack_parameters(
-    tool: ToolParameters,
-    workpiece: WorkpieceParameters,
-    hand: HandArmModel,
-    *,
-    handle_reference_m: float,
-    crank_phase_rad: float = 0.0,
-    piston_running: bool = True,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Flatten the model into kernel arrays.
-
-    Returns ``(params, hand_minv, hand_k, hand_c)``: the parameter vector indexed by
-    :class:`P`; the inverse hand mass matrix (n×n); and the hand stiffness and damping
-    matrices ((n+1)×(n+1), index 0 the handle), all C-contiguous float64.
-    """
-    p = np.zeros(P.SIZE)
-    p[P.OMEGA] = tool.crank_speed_rad_s
-    p[P.CRANK_PHASE] = crank_phase_rad
-    p[P.R] = tool.crank_radius_m
-    p[P.L_ROD] = tool.rod_length_m
-    p[P.A_UC] = tool.upper_chamber_area_m2
-    p[P.A_UH] = orifice_area_m2(tool)
-    p[P.D_UH] = tool.orifice_diameter_m
-    p[P.L_UH] = tool.orifice_position_m
-    p[P.L_SP_MIN] = tool.min_piston_striker_gap_m
-    p[P.L_SU] = tool.striker_upper_length_m
-    p[P.L_BS_MIN] = tool.min_bolt_striker_gap_m
-    p[P.L_BC_MIN] = tool.min_bolt_body_gap_m
-    p[P.L_TB_MIN] = tool.min_bit_bolt_gap_m
-    p[P.L_CBC_MAX] = tool.max_bushing_position_m
-    p[P.L_UCD] = tool.upper_disk_length_m
-    p[P.L_CB] = tool.bushing_length_m
-    p[P.F_S_MIN] = tool.spring_preload_n
-    p[P.K_S] = tool.spring_rate_n_per_m
-    p[P.M_C] = tool.mass_body_kg + hand.contact_mass_kg
-    p[P.M_S] = tool.mass_striker_kg
-    p[P.M_B] = tool.mass_bolt_kg
-    p[P.M_T] = tool.mass_bit_kg
-    p[P.C_FS] = tool.striker_friction_ns_per_m
-    p[P.C_FT] = tool.bit_friction_ns_per_m
-    p[P.K_SB] = tool.striker_bolt_stiffness_n_per_m
-    p[P.C_SB] = tool.striker_bolt_damping_ns_per_m
-    p[P.K_BT] = tool.bolt_bit_stiffness_n_per_m
-    p[P.C_BT] = tool.bolt_bit_damping_ns_per_m
-    p[P.K_CB] = tool.bolt_body_stiffness_n_per_m
-    p[P.C_CB] = tool.bolt_body_damping_ns_per_m
-    p[P.P_A] = tool.atmospheric_pressure_pa
-    p[P.RHO_A] = tool.atmospheric_density_kg_m3
-    p[P.GAMMA] = tool.heat_capacity_ratio
-    p[P.G] = tool.gravity_m_s2
-    p[P.CHOKED] = float(tool.choked_flow)
-    p[P.CLIP] = float(tool.clip_contact_forces)
-    p[P.LEAK_AREA] = tool.leak_area_m2
-    p[P.K_E] = workpiece.elastic_stiffness_n_per_m
-    p[P.K_P] = workpiece.plastic_stiffness_n_per_m
-    p[P.C_P] = workpiece.plastic_damping_ns_per_m
-    p[P.TIP_SEPARATION] = float(workpiece.tip_separation)
-    p[P.F_PUSH] = hand.push_n
-    p[P.BODY_MASS_ONLY] = tool.mass_body_kg
-    p[P.HANDLE_REF] = handle_reference_m
-    p[P.PISTON_RUNNING] = float(piston_running)
-    n = len(hand.coordinate_names)
-    p[P.N_HAND] = n
-    if n:
-        minv = np.ascontiguousarray(np.linalg.inv(hand.mass_matrix), dtype=np.float64)
-    else:
-        minv = np.zeros((0, 0))
-    k = np.ascontiguousarray(hand.stiffness_matrix, dtype=np.float64).reshape(n + 1, n + 1)
-    c = np.ascontiguousarray(hand.damping_matrix, dtype=np.float64).reshape(n + 1, n + 1)
-    return p, minv, k, c

@@ -19,16 +19,19 @@ import numpy as np
 from scipy import fft as scipy_fft
 from scipy.fft import next_fast_len
 
-from ..kernel.hammer import N_TOOL_STATES, A, S
-from ..kernel.integrate import PEAK, STAT, STATUS, integrate_dopri5, integrate_rk4
-from ..metrics import rms, weighted_rms
-from ..models.hammer import (
-    P,
-    ToolParameters,
-    WorkpieceParameters,
+from ..kernel.hammer import (
+    N_TOOL_STATES,
+    PEAK,
+    STAT,
+    STATUS,
+    A,
+    S,
+    integrate_dopri5,
+    integrate_rk4,
     pack_parameters,
-    static_equilibrium,
 )
+from ..metrics import rms, weighted_rms
+from ..models.hammer import ToolParameters, WorkpieceParameters, static_equilibrium
 from ..models.hand_arm import HandArmModel
 
 __all__ = [
@@ -541,4 +544,3 @@ def _state_repeat_error(states: np.ndarray, window: slice, per_rev: int) -> floa
     return float(change.max())
 
 
-_ = P  # index enum re-exported for callers that inspect parameters
