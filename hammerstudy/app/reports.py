@@ -14,14 +14,21 @@ import csv
 import math
 from pathlib import Path
 
+import yaml
 from omegaconf import OmegaConf
 
 from ..study.hand_arm_report import BENT_ARM_OPTIONS, GLOVE_OPTION, HAV_OPTIONS, write_report
 from ..study.simulate import SimulationError
-from ..study.thesis import case_overrides, compare, thesis_rows, write_chapter4_report
+from ..study.thesis import (
+    Chapter4Spec,
+    case_overrides,
+    compare,
+    thesis_rows,
+    write_chapter4_report,
+)
 from .build import simulate
 from .build_hand_arm import hand_arm_from_overrides
-from .compose import compose
+from .compose import CONF_DIR, compose
 
 __all__ = ["hand_arm_cases", "chapter4_comparison", "main"]
 
@@ -46,10 +53,17 @@ def _simulate_case(overrides: tuple[str, ...]) -> dict:
     return dict(result.metrics, regime=result.regime)
 
 
+def chapter4_spec() -> Chapter4Spec:
+    """``studies/chapter4.yaml``: the Chapter-4 cases as configuration changes."""
+    path = CONF_DIR.parent / "studies" / "chapter4.yaml"
+    return Chapter4Spec.from_mapping(yaml.safe_load(path.read_text()), str(path))
+
+
 def chapter4_comparison(n_jobs: int = 2) -> list[dict]:
     """Simulate every Chapter-4 case once and compare it with the thesis (rows of dicts)."""
     from joblib import Parallel, delayed
 
+    spec = chapter4_spec()
     rows = thesis_rows(CHAPTER4_TABLES)
     nominal_configs = {"": compose([]), "glove": compose(["glove=dong_air_bladder"])}
 
@@ -59,7 +73,7 @@ def chapter4_comparison(n_jobs: int = 2) -> list[dict]:
 
     by_overrides: dict[tuple[str, ...], list[tuple[str, str]]] = {}
     for row in rows:
-        overrides = case_overrides(row.table, row.case, nominal)
+        overrides = case_overrides(row.table, row.case, nominal, spec)
         if overrides is not None:
             by_overrides.setdefault(tuple(overrides), []).append((row.table, row.case))
     unique = list(by_overrides)
@@ -68,7 +82,7 @@ def chapter4_comparison(n_jobs: int = 2) -> list[dict]:
     for overrides, metrics in zip(unique, results, strict=True):
         for key in by_overrides[overrides]:
             ours[key] = metrics
-    table = compare(rows, ours)
+    table = compare(rows, ours, spec)
     for record in table:
         metrics = ours[(record["table"], record["case"])]
         record["regime"] = metrics.get("regime", "failed")
@@ -111,7 +125,7 @@ def main(argv: list[str] | None = None) -> int:
         writer = csv.DictWriter(handle, fieldnames=list(table[0]))
         writer.writeheader()
         writer.writerows(table)
-    report = write_chapter4_report(table, out)
+    report = write_chapter4_report(table, out, chapter4_spec())
     print(f"\nwrote {path} and {report}")
     return 0
 

@@ -1,9 +1,10 @@
 """The thesis's Chapter-4 tables as runnable cases, and their comparison with ours.
 
 Each row of ``hammerstudy/data/thesis_tables.csv`` for Tables 4.3-4.14 names a case
-(``hav`` option, a factor on a nominal value, a glove variant, push force or speed);
-:func:`case_overrides` turns it into Hydra overrides whose values are computed from
-the nominal configuration (never restated here), and :func:`compare` sets the thesis
+(``hav`` option, a factor on a nominal value, a glove variant, push force or speed).
+``studies/chapter4.yaml`` (:class:`Chapter4Spec`) says what each case name changes;
+:func:`case_overrides` turns a case into Hydra overrides whose values are computed
+from the nominal configuration (never restated here), and :func:`compare` sets the thesis
 value beside ours, with the error and whether the change from the table's nominal
 case agrees in direction.
 """
@@ -22,46 +23,38 @@ __all__ = [
     "ThesisRow",
     "thesis_rows",
     "case_overrides",
-    "FACTOR_KEYS",
-    "GLOVE_KEYS",
-    "KNOWN_DISAGREEMENTS",
+    "Chapter4Spec",
     "compare",
-    "NOMINAL_CASES",
+    "write_chapter4_report",
 ]
 
-#: Factor cases (Tables 4.6-4.10, 4.14): the config key each factor multiplies.
-FACTOR_KEYS = {
-    "orifice_diameter_factor": "tool.orifice_diameter_m",
-    "body_mass_factor": "tool.mass_body_kg",
-    "striker_mass_factor": "tool.mass_striker_kg",
-    "bolt_mass_factor": "tool.mass_bolt_kg",
-    "bit_mass_factor": "tool.mass_bit_kg",
-    "elastic_stiffness_factor": "workpiece.elastic_stiffness_n_per_m",
-    "plastic_stiffness_factor": "workpiece.plastic_stiffness_n_per_m",
-    "plastic_damping_factor": "workpiece.plastic_damping_ns_per_m",
-}
+@dataclass(frozen=True)
+class Chapter4Spec:
+    """How the case names of Tables 4.3-4.14 map to configuration changes
+    (``studies/chapter4.yaml``)."""
 
-#: Glove variants of Table 4.11 (``glove_kg1x0.50``): the glove key each scales.
-GLOVE_KEYS = {
-    "kg1": "glove.finger_stiffness_n_per_m",
-    "kg2": "glove.palm_stiffness_n_per_m",
-    "cg1": "glove.finger_damping_ns_per_m",
-    "cg2": "glove.palm_damping_ns_per_m",
-}
+    tables: dict
+    factor_keys: dict
+    value_keys: dict
+    push_options: dict
+    glove_option: str
+    glove_keys: dict
+    known_disagreements: tuple
 
-#: The case each table's changes are measured from.
-NOMINAL_CASES = {
-    "4.3": "adewusi_6dof_p75",
-    "4.4": "adewusi_6dof_p75",
-    "4.5": "adewusi_6dof_p75",
-    "4.11": "glove_nominal",
-    "4.12": "push_n=75",
-    "4.13": "speed_bpm=1830",
-}
-
-#: Rows where MODEL.md reports that no reading of the equations agrees with the
-#: thesis (1300 bpm, bolt and bit masses, push force), and the laboratory rows.
-KNOWN_DISAGREEMENTS = ("4.9", "4.10", "4.12", "speed_bpm=1300", "lab_")
+    @classmethod
+    def from_mapping(cls, data: Mapping, source: str = "chapter4 spec") -> Chapter4Spec:
+        fields = ("tables", "factor_keys", "value_keys", "push_options", "glove_option",
+                  "glove_keys", "known_disagreements")
+        missing = [f for f in fields if f not in data]
+        if missing:
+            raise ValueError(f"{source}: missing field(s) {', '.join(missing)}")
+        unknown = sorted(set(data) - set(fields))
+        if unknown:
+            raise ValueError(f"{source}: unknown field(s) {', '.join(unknown)}")
+        values = {f: data[f] for f in fields}
+        values["push_options"] = {str(k): v for k, v in data["push_options"].items()}
+        values["known_disagreements"] = tuple(data["known_disagreements"])
+        return cls(**values)
 
 
 @dataclass(frozen=True)
@@ -91,7 +84,9 @@ def thesis_rows(tables: tuple[str, ...] | None = None) -> list[ThesisRow]:
     return rows
 
 
-def case_overrides(table: str, case: str, nominal: Callable[[str], float]) -> list[str] | None:
+def case_overrides(
+    table: str, case: str, nominal: Callable[[str], float], spec: Chapter4Spec
+) -> list[str] | None:
     """Hydra overrides for a Chapter-4 case; ``None`` for laboratory rows.
 
     ``nominal(key)`` returns the nominal config value of a dotted key, so a factor
@@ -99,36 +94,30 @@ def case_overrides(table: str, case: str, nominal: Callable[[str], float]) -> li
     """
     if case.startswith("lab_"):
         return None
-    if table in ("4.3", "4.4", "4.5"):
+    if spec.tables.get(table, {}).get("cases") == "hav":
         return [f"hav={case}"]
     if "=" in case:
         name, value = case.split("=", 1)
-        if name in FACTOR_KEYS:
-            key = FACTOR_KEYS[name]
+        if name in spec.factor_keys:
+            key = spec.factor_keys[name]
             return [f"{key}={float(value) * nominal(key)!r}"]
-        if name == "speed_bpm":
-            return [f"tool.speed_bpm={float(value)!r}"]
-        if name == "push_n":
-            # the bent-arm parameters belong to the push force (Table 2.2)
-            return [f"hav=adewusi_6dof_p{int(float(value))}"]
+        if name in spec.value_keys:
+            return [f"{spec.value_keys[name]}={float(value)!r}"]
+        if name == "push_n" and value in spec.push_options:
+            return [f"hav={spec.push_options[value]}"]
     if case == "bare":
         return ["glove=none"]
     if case == "glove_nominal":
-        return ["glove=dong_air_bladder"]
+        return [f"glove={spec.glove_option}"]
     if case.startswith("glove_"):
-        variant, factor = case[len("glove_") :].split("x")
-        key = GLOVE_KEYS[variant]
-        return ["glove=dong_air_bladder", f"{key}={float(factor) * nominal(key)!r}"]
+        variant, factor = case[len("glove_"):].split("x")
+        key = spec.glove_keys[variant]
+        return [f"glove={spec.glove_option}", f"{key}={float(factor) * nominal(key)!r}"]
     raise ValueError(f"unknown thesis case {case!r} in Table {table}")
 
 
-def _nominal_case(table: str, cases: list[str]) -> str | None:
-    if table in NOMINAL_CASES:
-        return NOMINAL_CASES[table]
-    for case in cases:
-        if "=" in case and math.isclose(float(case.split("=", 1)[1]), 1.0):
-            return case
-    return None
+def _nominal_case(table: str, spec: Chapter4Spec) -> str | None:
+    return spec.tables.get(table, {}).get("nominal")
 
 
 def _metric_name(quantity: str) -> str:
@@ -139,6 +128,7 @@ def _metric_name(quantity: str) -> str:
 def compare(
     rows: list[ThesisRow],
     ours: Mapping[tuple[str, str], Mapping[str, float]],
+    spec: Chapter4Spec,
     flat_tolerance: float = 0.005,
 ) -> list[dict]:
     """Thesis value beside ours for every row whose case was run.
@@ -147,11 +137,6 @@ def compare(
     agrees when its change from the table's nominal case has the thesis's sign, or
     when both changes are within ``flat_tolerance`` (relative) of zero.
     """
-    by_table: dict[str, list[str]] = {}
-    for row in rows:
-        by_table.setdefault(row.table, [])
-        if row.case not in by_table[row.table]:
-            by_table[row.table].append(row.case)
     thesis = {(r.table, r.case, r.quantity): r.value for r in rows}
     out = []
     for row in rows:
@@ -160,7 +145,7 @@ def compare(
             continue
         metric = _metric_name(row.quantity)
         value = ours[key].get(metric, math.nan)
-        nominal_case = _nominal_case(row.table, by_table[row.table])
+        nominal_case = _nominal_case(row.table, spec)
         record = {
             "table": row.table,
             "case": row.case,
@@ -183,29 +168,15 @@ def compare(
                 flat = abs(dt) <= flat_tolerance and abs(do) <= flat_tolerance
                 record["direction_agrees"] = bool(flat or (dt * do > 0.0))
         record["known_disagreement"] = any(
-            k in (row.table,) or k in row.case for k in KNOWN_DISAGREEMENTS
+            k == row.table or k in row.case for k in spec.known_disagreements
         )
         out.append(record)
     return out
 
 
-TABLE_TITLES = {
-    "4.3": "Peak handle acceleration by hand-arm model",
-    "4.4": "Peak tool-bit acceleration by hand-arm model",
-    "4.5": "Handle r.m.s. acceleration by hand-arm model",
-    "4.6": "Orifice diameter",
-    "4.7": "Tool-body mass",
-    "4.8": "Striker mass",
-    "4.9": "Impact-bolt mass",
-    "4.10": "Tool-bit mass",
-    "4.11": "Anti-vibration glove (segment r.m.s., unweighted)",
-    "4.12": "Push force",
-    "4.13": "Blow rate",
-    "4.14": "Workpiece properties",
-}
-
-
-def write_chapter4_report(rows: list[dict], out_dir, *, note: str = "") -> Path:
+def write_chapter4_report(
+    rows: list[dict], out_dir, spec: Chapter4Spec, *, note: str = ""
+) -> Path:
     """``chapter4.md``: every Chapter-4 table of the thesis beside ours.
 
     ``rows`` are :func:`compare` records (with ``regime`` and ``overrides`` added by the
@@ -232,7 +203,7 @@ def write_chapter4_report(rows: list[dict], out_dir, *, note: str = "") -> Path:
     for table in sorted({r["table"] for r in rows}, key=lambda t: tuple(map(int, t.split(".")))):
         lines += [
             "",
-            f"## Table {table}: {TABLE_TITLES.get(table, '')}",
+            f"## Table {table}: {spec.tables.get(table, {}).get('title', '')}",
             "",
             "| case | quantity | thesis | ours | error | Δ thesis | Δ ours | direction | regime |",
             "|---|---|---:|---:|---:|---:|---:|---|---|",
