@@ -11,6 +11,8 @@ defaults:
   - _self_
 
 rerun: "off"     # off | save (an .rrd in the run directory) | spawn (open the viewer)
+resume: true     # skip runs already stored with status ok in the same store
+force: false     # rerun them anyway
 
 hydra:
   run:

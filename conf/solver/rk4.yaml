@@ -15,3 +15,4 @@ initial_state: static    # static | continuation
 record: measured         # series span: measured | full
 settle_tolerance: 0.02   # state repeat per revolution, relative to its range
 max_steps: 20000000
+max_wall_s: 60.0         # per-run wall-time limit; the run is recorded as timed out (0: none)

@@ -1,8 +1,7 @@
 # Full-factorial grid over the factors of a study file in studies/ (study.design=...),
-# study.levels levels per factor unless the file gives a factor its own.
+# study.levels levels per factor.
 defaults:
-  - study_schema
+  - _common
   - _self_
 kind: grid
-design: design_sensitivity
-levels: 3
+design: speed_orifice_grid

@@ -1,9 +1,7 @@
 # Morris elementary-effects screening over the factors of a study file in studies/.
 defaults:
-  - study_schema
+  - _common
   - _self_
 kind: morris
 design: design_sensitivity
-trajectories: 16
-levels: 4
-seed: 20141
+levels: 4          # Morris's own grid (Morris 1991; 4 is the usual choice)

@@ -1,5 +1,5 @@
 # One simulation of the composed configuration.
 defaults:
-  - study_schema
+  - _common
   - _self_
 kind: single

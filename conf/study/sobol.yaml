@@ -1,10 +1,8 @@
 # Sobol' indices (Saltelli sampling, Jansen estimators, bootstrap confidence intervals)
-# over the factors of a study file in studies/ (study.design=...).
+# over the factors of a study file in studies/ (study.design=...). Runs: N (D + 2),
+# N (2D + 2) with study.second_order=true; N = study.n, a power of two.
 defaults:
-  - study_schema
+  - _common
   - _self_
 kind: sobol
 design: design_sensitivity
-n: 1024            # base samples, a power of two: N (D + 2) runs, N (2D + 2) with second order
-second_order: false
-seed: 20141

@@ -8,16 +8,14 @@ nothing below this module sees OmegaConf.
 from __future__ import annotations
 
 import dataclasses
-import hashlib
-import json
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from hydra.errors import ConfigCompositionException
 from omegaconf import DictConfig, OmegaConf
 
-from .. import __version__
 from ..models.hammer import ToolParameters, WorkpieceParameters
 from ..models.hand_arm import HandArmModel, build_hand_arm
 from ..study.simulate import (
@@ -26,9 +24,10 @@ from ..study.simulate import (
     SimulationSettings,
     run,
 )
+from ..study.store import run_id
 from .build_hand_arm import _check_option, glove_parameters, hand_arm_parameters
 from .compose import CONF_DIR, compose
-from .schema import validate
+from .schema import ConfigSchema, validate, validate_top_level
 
 __all__ = ["Case", "build_case", "run_case", "simulate", "config_hash", "continuation_state"]
 
@@ -57,18 +56,33 @@ def _plain(schema_object, prefix: str) -> dict:
 
 
 def config_hash(config: dict) -> str:
-    """SHA-256 (first 16 hex digits) of the resolved config and the package version."""
-    text = json.dumps({"config": config, "version": __version__}, sort_keys=True, default=str)
-    return hashlib.sha256(text.encode()).hexdigest()[:16]
+    """The run id of a resolved config (:func:`hammerstudy.study.store.run_id`)."""
+    return run_id(config)
 
 
 def build_case(cfg: DictConfig) -> Case:
     """Convert a composed configuration into a validated :class:`Case`."""
+    allowed = {f.name for f in dataclasses.fields(ConfigSchema)}
+    unknown = sorted(set(cfg.keys()) - allowed)
+    if unknown:
+        raise ValueError(f"unknown configuration key {unknown[0]!r}: the top-level keys are "
+                         f"{', '.join(sorted(allowed))}")
     obj = OmegaConf.to_object(cfg)
+    validate_top_level(obj)
     tool = ToolParameters(**_plain(obj.tool, "tool"))
     workpiece = WorkpieceParameters(**_plain(obj.workpiece, "workpiece"))
     settings = SimulationSettings(**_plain(obj.sim, "sim"))
-    hand = build_hand_arm(hand_arm_parameters(obj.hav), glove_parameters(obj.glove))
+    hav, glove = hand_arm_parameters(obj.hav), glove_parameters(obj.glove)
+    if glove is not None and obj.hav.kind != "bent_arm":
+        raise ValueError(
+            f"glove: a glove needs the bent-arm hand (its two driving points), but hav is a "
+            f"{obj.hav.kind} model; use hav=adewusi_6dof_p50 or adewusi_6dof_p75, or glove=none"
+        )
+    try:
+        hand = build_hand_arm(hav, glove)
+    except ValueError as error:
+        text = str(error)
+        raise ValueError(text if text.startswith(("hav.", "glove.")) else f"hav.{text}") from None
     config = OmegaConf.to_container(cfg, resolve=True)
     return Case(tool, workpiece, hand, settings, config, config_hash(config))
 
@@ -78,7 +92,7 @@ def _check_group_overrides(overrides: Sequence[str]) -> None:
     for item in overrides:
         key, _, value = item.partition("=")
         key = key.lstrip("+~")
-        if key in ("hav", "glove", "tool", "workpiece", "solver") and value:
+        if key in ("hav", "glove", "tool", "workpiece", "solver", "study") and value:
             _check_option(key, value)
 
 
@@ -125,6 +139,19 @@ def continuation_state(overrides: Sequence[str] = ()) -> InitialState:
     return state
 
 
+def _compose_checked(overrides: Sequence[str]) -> DictConfig:
+    """Compose, turning OmegaConf's and Hydra's multi-line errors into one-line
+    ValueErrors that name the key."""
+    from omegaconf.errors import OmegaConfBaseException
+
+    from .errors import one_line
+
+    try:
+        return compose(overrides)
+    except (OmegaConfBaseException, ConfigCompositionException) as error:
+        raise ValueError(one_line(error)) from error
+
+
 def simulate(overrides: Sequence[str] = ()) -> SimulationResult:
     """Run the model on ``conf/config.yaml`` with Hydra override strings.
 
@@ -133,7 +160,7 @@ def simulate(overrides: Sequence[str] = ()) -> SimulationResult:
     """
     overrides = list(overrides)
     _check_group_overrides(overrides)
-    return run_case(build_case(compose(overrides)), overrides)
+    return run_case(build_case(_compose_checked(overrides)), overrides)
 
 
 def run_case(case: Case, overrides: Sequence[str] = ()) -> SimulationResult:

@@ -44,8 +44,9 @@ PARAMETER_CLASSES = {
 
 
 def available_options(group: str) -> list[str]:
-    """Names of the options of a config group (the YAML files in ``conf/<group>/``)."""
-    return sorted(p.stem for p in (CONF_DIR / group).glob("*.yaml"))
+    """Names of the options of a config group (the YAML files in ``conf/<group>/``;
+    ``_``-prefixed files are shared bases, not options)."""
+    return sorted(p.stem for p in (CONF_DIR / group).glob("*.yaml") if not p.stem.startswith("_"))
 
 
 def _check_option(group: str, name: str) -> None:
@@ -66,7 +67,7 @@ def _fields(schema_object) -> dict:
 def hand_arm_parameters(hav_schema_object):
     """The model-layer parameters of a composed ``cfg.hav`` (as its schema dataclass)."""
     validate(hav_schema_object, "hav")
-    return PARAMETER_CLASSES[hav_schema_object.kind](**_fields(hav_schema_object))
+    return _prefixed("hav", PARAMETER_CLASSES[hav_schema_object.kind], _fields(hav_schema_object))
 
 
 def glove_parameters(glove_schema_object) -> GloveParameters | None:
@@ -74,7 +75,16 @@ def glove_parameters(glove_schema_object) -> GloveParameters | None:
     validate(glove_schema_object, "glove")
     if glove_schema_object.kind == "none":
         return None
-    return GloveParameters(**_fields(glove_schema_object))
+    return _prefixed("glove", GloveParameters, _fields(glove_schema_object))
+
+
+def _prefixed(group: str, cls, fields: dict):
+    """Build ``cls(**fields)``; its errors name the field with its group (``hav.x``)."""
+    try:
+        return cls(**fields)
+    except ValueError as error:
+        text = str(error)
+        raise ValueError(text if text.startswith(f"{group}.") else f"{group}.{text}") from None
 
 
 def hand_arm_from_overrides(

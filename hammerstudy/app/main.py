@@ -19,6 +19,7 @@ from __future__ import annotations
 import json
 import logging
 import math
+import os
 import sys
 from pathlib import Path
 
@@ -31,6 +32,7 @@ from ..study.simulate import SimulationError
 from ..study.store import RunStore, record_failure, record_from_result
 from .build import build_case, run_case
 from .compose import CONF_DIR
+from .errors import one_line, precheck
 from .schema import ConfigRangeError, register_schemas
 
 log = logging.getLogger("hammerstudy")
@@ -117,12 +119,16 @@ def _single(cfg: DictConfig, overrides: list[str], hydra_cfg) -> float:
     index = int(hydra_cfg.job.num) if multirun else 0
     try:
         case = build_case(cfg)
+        stored = multirun and cfg.resume and not cfg.force
+        if stored and case.config_hash in store.completed_run_ids():
+            log.info("job %d: already stored (resume=true; force=true reruns it)", index)
+            return math.nan
         result = run_case(case, overrides)
     except _USER_ERRORS as error:
         if not multirun:
             _fail(error)
         # a sweep goes on: the failed job is a row with its reason
-        kind = "diverged" if isinstance(error, SimulationError) else "invalid-input"
+        kind = error.kind if isinstance(error, SimulationError) else "invalid-input"
         store.write_part(
             [
                 record_failure(
@@ -180,7 +186,19 @@ def main() -> None:
     (``--debug`` shows the traceback)."""
     global _DEBUG
     register_schemas()
+    logging.captureWarnings(True)  # runner warnings go to the job log, not stderr
     if "--debug" in sys.argv:
         sys.argv.remove("--debug")
         _DEBUG = True
+    overrides = [a for a in sys.argv[1:] if not a.startswith("-")]
+    if _DEBUG:
+        os.environ["HYDRA_FULL_ERROR"] = "1"
+    if not any(a in ("--help", "-h", "--hydra-help") for a in sys.argv):
+        try:
+            precheck(overrides)
+        except Exception as error:  # noqa: BLE001 - every bad input ends in one line
+            if _DEBUG:
+                raise
+            print(f"hammerstudy: error: {one_line(error)}", file=sys.stderr)
+            sys.exit(2)
     _main()

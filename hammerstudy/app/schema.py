@@ -93,6 +93,15 @@ def validate(obj: Any, prefix: str) -> None:
             check_value(name, value, f.metadata)
 
 
+def validate_top_level(config: Any) -> None:
+    """Check the ranged top-level fields of a :class:`ConfigSchema` instance (the groups
+    are checked as they are converted)."""
+    for f in dataclasses.fields(config):
+        if f.metadata and not dataclasses.is_dataclass(getattr(config, f.name)):
+            check_value(f.name, getattr(config, f.name), f.metadata)
+    validate(config.study, "study")
+
+
 # --------------------------------------------------------------------------- hand-arm
 @dataclass
 class HandArmBase:
@@ -285,6 +294,7 @@ class SolverSchema:
     record: str = ranged(choices=("measured", "full"))
     settle_tolerance: float = ranged(0.0, 1.0, open_low=True)
     max_steps: int = ranged(1000, 10**9)
+    max_wall_s: float = ranged(0.0, 86400.0, unit="s")
 
 
 @dataclass
@@ -292,22 +302,25 @@ class StudySchema:
     """What a job runs (conf/study/*.yaml): one simulation, a design or the thesis.
 
     ``design`` names a study file in ``studies/`` (``studies/<design>.yaml``) or a path.
+    The values shared by every option are in ``conf/study/_common.yaml``.
     """
 
     kind: str = ranged(choices=("single", "grid", "sobol", "morris", "chapter4"))
-    design: str = ""
-    name: str = ""
-    n: int = ranged(2, 2**20, default=1024)
-    second_order: bool = False
-    levels: int = ranged(2, 64, default=3)
-    trajectories: int = ranged(2, 10000, default=16)
-    seed: int = ranged(0, 2**32 - 1, default=20141)
-    n_jobs: int = ranged(-1, 256, default=2)
-    num_resamples: int = ranged(10, 100000, default=1000)
-    conf_level: float = ranged(0.5, 1.0, open_high=True, default=0.95)
-    impute: str = ranged(choices=("none", "mean", "median"), default="none")
-    store_dir: str = "outputs/studies"
-    progress: bool = True
+    design: str = MISSING
+    name: str = MISSING
+    n: int = ranged(2, 2**20)
+    second_order: bool = MISSING
+    levels: int = ranged(2, 64)
+    trajectories: int = ranged(2, 10000)
+    seed: int = ranged(0, 2**32 - 1)
+    n_jobs: int = ranged(-1, 256)
+    num_resamples: int = ranged(10, 100000)
+    conf_level: float = ranged(0.5, 1.0, open_high=True)
+    impute: str = ranged(choices=("none", "mean", "median"))
+    store_dir: str = MISSING
+    progress: bool = MISSING
+    executor: str = ranged(choices=("loky", "dask"))
+    dask_address: str = MISSING
 
 
 @dataclass
@@ -321,4 +334,8 @@ class ConfigSchema:
     sim: SolverSchema = MISSING
     study: StudySchema = MISSING
     #: ``off``, ``save`` (an .rrd in the run directory) or ``spawn`` (open the viewer)
-    rerun: str = ranged(choices=("off", "save", "spawn"), default="off")
+    rerun: str = ranged(choices=("off", "save", "spawn"))
+    #: skip runs already stored with status ok (or weak-regime) in the same store
+    resume: bool = MISSING
+    #: rerun them anyway (their new rows supersede the old ones)
+    force: bool = MISSING

@@ -23,6 +23,7 @@ import hashlib
 import json
 import logging
 import math
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -44,7 +45,9 @@ from ..study.simulate import METRIC_NAMES, SEGMENT_METRICS
 from ..study.store import RunStore, record_failure, record_from_result
 from .compose import CONF_DIR
 
-__all__ = ["StudyFile", "load_study_file", "study_factors", "run_study", "evaluate_row"]
+__all__ = [
+    "StudyFile", "load_study_file", "study_factors", "check_study", "run_study", "evaluate_row",
+]
 
 log = logging.getLogger("hammerstudy")
 
@@ -137,6 +140,20 @@ def study_factors(study_file: StudyFile, cfg: DictConfig) -> list[Factor]:
     return factors_from_spec(spec)
 
 
+#: Fault injection for testing failure isolation: ``HAMMERSTUDY_FAULTS="raise@2,
+#: diverge@7,crash@11"`` makes those sample indices raise, diverge (a crank radius
+#: that drives the piston into the striker) or kill their worker process.
+FAULTS_ENV = "HAMMERSTUDY_FAULTS"
+
+
+def _injected_fault(index: int) -> str | None:
+    for item in os.environ.get(FAULTS_ENV, "").split(","):
+        kind, _, at = item.partition("@")
+        if at.strip().isdigit() and int(at) == index:
+            return kind.strip()
+    return None
+
+
 def evaluate_row(
     index: int, row: dict, *, base_overrides: tuple[str, ...], study_id: str, group_choices: dict
 ) -> dict:
@@ -144,10 +161,17 @@ def evaluate_row(
     from . import build  # imported in the worker
 
     overrides = [*base_overrides, *row_overrides(row)]
+    fault = _injected_fault(index)
+    if fault == "crash":
+        os._exit(13)
+    if fault == "diverge":
+        overrides.append("tool.crank_radius_m=0.04")
     try:
+        if fault == "raise":
+            raise RuntimeError(f"fault injected at sample {index} ({FAULTS_ENV})")
         result = build.simulate(overrides)
     except Exception as error:  # noqa: BLE001 - every failure becomes a row
-        kind = "diverged" if type(error).__name__ == "SimulationError" else "exception"
+        kind = getattr(error, "kind", "exception")
         return record_failure(
             None,
             study_id=study_id,
@@ -168,24 +192,18 @@ def evaluate_row(
     return record
 
 
-def _normalise(records: list[dict], study_id: str, group_choices: dict) -> list[dict]:
+def _normalise(records: list[dict], study_id: str, group_choices: dict, overrides_of) -> list[dict]:
     """Runner failure records (a crashed worker) become store rows too."""
     out = []
     for rec in records:
         if "run_id" in rec:
-            rec = {k: v for k, v in rec.items() if k != "kind"}
-            out.append(rec)
-        else:
-            out.append(
-                record_failure(
-                    None,
-                    study_id=study_id,
-                    sample_index=rec["sample_index"],
-                    error=rec.get("error") or "worker failed",
-                    kind=rec.get("kind") or "crash",
-                    group_choices=group_choices,
-                )
-            )
+            out.append({k: v for k, v in rec.items() if k != "kind"})
+            continue
+        index = int(rec["sample_index"])
+        out.append(record_failure(None, study_id=study_id, sample_index=index,
+                                  error=rec.get("error") or "worker failed",
+                                  kind=rec.get("kind") or "crash",
+                                  group_choices=group_choices, overrides=overrides_of(index)))
     return out
 
 
@@ -203,12 +221,21 @@ def _study_id(kind: str, study_file: StudyFile, cfg: DictConfig, base: tuple[str
     return f"{kind}-{study_file.name}-{hashlib.sha256(text.encode()).hexdigest()[:8]}"
 
 
+def check_study(cfg: DictConfig) -> None:
+    """Validate a design study's file, factors and sample size before anything runs."""
+    study_file = load_study_file(cfg.study.design)
+    study_factors(study_file, cfg)
+    if cfg.study.kind == "sobol":
+        check_power_of_two(cfg.study.n, field="study.n")
+
+
 def run_study(cfg: DictConfig, overrides: list[str], group_choices: dict) -> Path:
     """Run the design study of ``cfg.study`` and write its store and report."""
     study = cfg.study
     study_file = load_study_file(study.design)
     factors = study_factors(study_file, cfg)
-    base = tuple(o for o in overrides if not o.lstrip("+~").startswith(("study", "rerun", "hydra")))
+    execution = ("study", "rerun", "resume", "force", "hydra")
+    base = tuple(o for o in overrides if not o.lstrip("+~").startswith(execution))
     base = (*study_file.overrides, *base)
     problem = samples = None
     if study.kind == "grid":
@@ -225,33 +252,64 @@ def run_study(cfg: DictConfig, overrides: list[str], group_choices: dict) -> Pat
     study_id = study.name or _study_id(study.kind, study_file, cfg, base)
     root = Path(study.store_dir) / study_id
     store = RunStore(root, config_yaml=OmegaConf.to_yaml(cfg))
-    log.info(
-        "study %s: %d runs of %s on %d workers -> %s",
-        study_id,
-        len(rows),
-        study_file.name,
-        study.n_jobs,
-        root,
-    )
+    todo = list(range(len(rows)))
+    if cfg.resume and not cfg.force:
+        done = _stored_indices(store, study_id)
+        todo = [i for i in todo if i not in done]
+        if done:
+            log.info("study %s: resuming, %d of %d runs already stored", study_id,
+                     len(rows) - len(todo), len(rows))
+    log.info("study %s: %d runs of %s on %d workers (%s) -> %s", study_id, len(todo),
+             study_file.name, study.n_jobs, study.executor, root)
     evaluate = functools.partial(
         evaluate_row, base_overrides=base, study_id=study_id, group_choices=group_choices
     )
-    records = run_design(
-        rows,
-        evaluate,
-        n_jobs=study.n_jobs,
-        progress=study.progress,
-        desc=study_id,
-        on_result=lambda batch: store.write_part(_normalise(batch, study_id, group_choices)),
-    )
+    if todo:
+        run_design(
+            [rows[i] for i in todo],
+            evaluate,
+            sample_indices=todo,
+            n_jobs=study.n_jobs,
+            progress=study.progress,
+            desc=study_id,
+            backend=study.executor,
+            dask_address=study.dask_address or None,
+            on_result=lambda batch: store.write_part(
+                _normalise(batch, study_id, group_choices,
+                           lambda i: [*base, *row_overrides(rows[i])])
+            ),
+        )
     store.collect()
-    failed = sum(r.get("status") == "failed" for r in records)
-    log.info("study %s: %d runs, %d failed", study_id, len(records), failed)
-    _analyse(study, study_file, factors, problem, samples, store, study_id, root)
+    summary = failure_summary(store.read(study_id))
+    log.info("study %s: %d rows stored; %s", study_id, len(rows), summary or "no failures")
+    _analyse(study, study_file, factors, problem, samples, store, study_id, root, summary)
     return root
 
 
-def _analyse(study, study_file, factors, problem, samples, store, study_id, root: Path) -> None:
+def _stored_indices(store: RunStore, study_id: str) -> set[int]:
+    """Sample indices already stored with status ok or weak-regime (what resume skips)."""
+    if not store.files():
+        return set()
+    frame = store.read(study_id)
+    if frame.empty:
+        return set()
+    ok = frame["status"].isin(("ok", "weak-regime"))
+    return {int(i) for i in frame.loc[ok, "sample_index"]}
+
+
+def failure_summary(frame) -> str:
+    """``"3 failed: diverged 2, timeout 1"``, or ``""`` when no row failed."""
+    if frame.empty or "status" not in frame:
+        return ""
+    failed = frame[frame["status"] == "failed"]
+    if failed.empty:
+        return ""
+    kinds = failed["error_kind"].fillna("unknown").value_counts()
+    return f"{len(failed)} failed: " + ", ".join(f"{k} {v}" for k, v in kinds.items())
+
+
+def _analyse(study, study_file, factors, problem, samples, store, study_id, root: Path,
+             summary: str) -> None:
     from ..study import report as report_module
     from ..study.sensitivity import analyze_morris, analyze_sobol, convergence
 
@@ -260,7 +318,7 @@ def _analyse(study, study_file, factors, problem, samples, store, study_id, root
     report_module.check_metrics(outputs, [c for c in frame.columns if c in KNOWN_METRICS])
     failed = int((frame["status"] == "failed").sum())
     weak = frame.loc[frame["status"] == "weak-regime", "regime"].value_counts().to_dict()
-    extra = []
+    extra = [f"**Failed runs:** {summary}."] if summary else []
     if weak:
         extra.append(
             f"**{sum(weak.values())} of {len(frame)} runs did not reach a settled working "
@@ -290,15 +348,23 @@ def _analyse(study, study_file, factors, problem, samples, store, study_id, root
         )
         return
     impute = None if study.impute == "none" else study.impute
-    results = analyze_sobol(
-        problem,
-        values,
-        calc_second_order=study.second_order,
-        num_resamples=study.num_resamples,
-        conf_level=study.conf_level,
-        seed=study.seed,
-        impute=impute,
-    )
+    try:
+        results = analyze_sobol(
+            problem,
+            values,
+            calc_second_order=study.second_order,
+            num_resamples=study.num_resamples,
+            conf_level=study.conf_level,
+            seed=study.seed,
+            impute=impute,
+        )
+    except ValueError as error:
+        raise ValueError(
+            f"Sobol analysis of {study_id} refused: {str(error).splitlines()[0]} "
+            f"({summary}); run the study again to retry the failed rows (resume keeps "
+            "the others), or set study.impute=mean|median; the rows are in "
+            f"{store.results_path}"
+        ) from error
     curves = {}
     if study.n >= 32:
         ns = [2**k for k in range(4, int(math.log2(study.n)) + 1)]

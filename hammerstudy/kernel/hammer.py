@@ -29,6 +29,7 @@ control).
 from __future__ import annotations
 
 import math
+import time
 from enum import IntEnum
 
 import numba as nb
@@ -399,6 +400,7 @@ STATUS = {
     2: "state became NaN or infinite",
     3: "step limit reached",
     4: "step size underflow",
+    5: "wall-time limit reached (sim.max_wall_s)",
 }
 
 
@@ -475,6 +477,14 @@ D1, D3, D4, D5, D6, D7 = (
 )
 
 
+@nb.njit(cache=True)
+def _past(deadline):
+    """Whether the wall clock is past ``deadline`` (a ``time.perf_counter()`` value)."""
+    with nb.objmode(now="float64"):
+        now = time.perf_counter()
+    return now > deadline
+
+
 @nb.njit(cache=True, inline="always")
 def _dense(r1, r2, r3, r4, r5, theta, out):
     t1 = 1.0 - theta
@@ -529,6 +539,7 @@ def integrate_dopri5(
     onset_times,
     peaks,
     stats,
+    deadline,
 ):
     """Integrate from ``t0`` to the last sample time ``t_out0 + (n_out - 1) dt_out``.
 
@@ -538,7 +549,8 @@ def integrate_dopri5(
     which is then crossed by a step of at most ``h_event_min``, so contact onsets and
     releases and the orifice edges are resolved rather than smeared over a long step. Onsets of the
     three contact pairs after ``t_count0`` are counted in ``stats``; the times of the
-    striker-bolt onsets go to ``onset_times`` (as many as it holds).
+    striker-bolt onsets go to ``onset_times`` (as many as it holds). ``deadline`` (a
+    ``time.perf_counter()`` value, 0 for none) stops the run with status 5.
     """
     ns = y0.shape[0]
     n_out = out_y.shape[1]
@@ -586,6 +598,9 @@ def integrate_dopri5(
             stats[STAT.T_STOP] = t
             return 3
         steps += 1
+        if deadline > 0.0 and (steps & 1023) == 0 and _past(deadline):
+            stats[STAT.T_STOP] = t
+            return 5
         if t + h > t_end:
             h = t_end - t
         if h < 1e-14:
@@ -760,6 +775,7 @@ def integrate_rk4(
     onset_times,
     peaks,
     stats,
+    deadline,
 ):
     """Classical fixed-step RK4 with step ``dt_out / steps_per_sample``.
 
@@ -788,6 +804,9 @@ def integrate_rk4(
         _sample(t0, y, p, minv, hk, hc, 0, out_y, out_dy, out_aux, dy, aux, work)
     for step in range(n_total):
         t = t0 + step * h
+        if deadline > 0.0 and (step & 65535) == 0 and _past(deadline):
+            stats[STAT.T_STOP] = t
+            return 5
         rhs(t, y, p, minv, hk, hc, k1, aux, work)
         if t >= t_count0:
             _track_peaks(k1, aux, peaks)

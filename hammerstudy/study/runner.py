@@ -1,9 +1,11 @@
 """Run the rows of a design in parallel, streaming results as they finish.
 
 :func:`run_design` maps a plain, picklable ``evaluate(sample_index, row) -> dict``
-over the rows with joblib's loky worker processes (or threads, or in-process). It
-knows nothing about Hydra or the model: the caller passes a module-level function
-(or a ``functools.partial`` of one) that builds and runs one case from a row.
+over the rows with joblib's loky worker processes (default, local cores), a
+``dask.distributed`` cluster (``backend="dask"``: a scheduler address, or a loopback
+``LocalCluster``; needs the ``dask`` extra), threads, or in-process. It knows nothing
+about Hydra or the model: the caller passes a module-level function (or a
+``functools.partial`` of one) that builds and runs one case from a row.
 
 Guarantees
 ----------
@@ -26,7 +28,12 @@ Guarantees
 * **No oversubscription** — workers run with BLAS/OpenMP/numba thread pools limited
   to one thread: ``OMP_NUM_THREADS``, ``OPENBLAS_NUM_THREADS``, ``MKL_NUM_THREADS``,
   ... are set in the workers' environment (joblib's reusable loky executor started
-  with that ``env``) before they import numpy.
+  with that ``env``) before they import numpy. The dask ``LocalCluster``'s nannies spawn
+  their workers with the same environment; workers of a remote scheduler must be
+  started with it (``dask worker`` sets ``OMP_NUM_THREADS``, ``MKL_NUM_THREADS`` and
+  ``OPENBLAS_NUM_THREADS`` to 1 by default).
+* **Same results on every executor** — loky and dask run the same batches through the
+  same worker function with the same thread limits, so their records are identical.
 
 A progress bar with rate and ETA goes to stderr: tqdm when it is importable (it is not
 a dependency), otherwise a small throttled status line.
@@ -34,7 +41,9 @@ a dependency), otherwise a small throttled status line.
 
 from __future__ import annotations
 
+import contextlib
 import math
+import os
 import sys
 import time
 import traceback
@@ -44,7 +53,7 @@ from typing import Any, TextIO
 
 __all__ = ["run_design", "failure_record", "BACKENDS", "STATUS_OK", "STATUS_FAILED"]
 
-BACKENDS = ("loky", "threading", "sequential")
+BACKENDS = ("loky", "dask", "threading", "sequential")
 STATUS_OK = "ok"
 STATUS_FAILED = "failed"
 
@@ -206,6 +215,7 @@ def run_design(
     progress: bool = True,
     backend: str = "loky",
     desc: str = "design",
+    dask_address: str | None = None,
 ) -> list[dict[str, Any]]:
     """Evaluate every row and return one record per row, sorted by ``sample_index``.
 
@@ -235,7 +245,16 @@ def run_design(
         BLAS), ``"threading"`` (joblib threads, for cheap GIL-releasing functions), or
         ``"sequential"`` (this process, for debugging). The last two use this
         process's BLAS threads, so the last bits of BLAS-dependent outputs may differ
-        from the loky runs.
+        from the loky runs. ``"dask"`` runs the batches on a ``dask.distributed``
+        cluster: the scheduler at ``dask_address`` (its workers must be able to import
+        ``evaluate``'s module; ``n_jobs`` is then ignored and the batches sized for the
+        cluster's worker threads), or without an address a ``LocalCluster`` of
+        ``n_jobs`` single-threaded worker processes listening on 127.0.0.1 only, closed
+        when the design ends. A batch whose worker died is retried on other workers
+        (``distributed.scheduler.allowed-failures``, default 3), then becomes failure
+        records with ``kind="WorkerCrash"``; the other batches carry on.
+    dask_address
+        The dask scheduler to connect to (``"tcp://host:8786"``), ``backend="dask"`` only.
     """
     rows = list(rows)
     n = len(rows)
@@ -252,12 +271,19 @@ def run_design(
         return []
     if backend not in BACKENDS:
         raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
+    dask_address = dask_address or None
+    if dask_address is not None and backend != "dask":
+        raise ValueError(
+            f"dask_address is only used by backend='dask' (got backend={backend!r}): "
+            "choose the dask executor or drop the address"
+        )
     if backend == "sequential":
         n_jobs = 1
     if isinstance(n_jobs, bool) or not isinstance(n_jobs, int) or n_jobs == 0 or n_jobs < -1:
         raise ValueError(f"n_jobs must be a positive integer or -1, got {n_jobs!r}")
     from joblib import effective_n_jobs
 
+    auto_batch = batch_size is None
     if batch_size is None:
         batch_size = _auto_batch_size(n, effective_n_jobs(n_jobs))
     elif isinstance(batch_size, bool) or not isinstance(batch_size, int) or batch_size < 1:
@@ -277,35 +303,72 @@ def run_design(
         if backend == "sequential":
             for batch in _batches(rows, indices, batch_size):
                 accept(_evaluate_batch(evaluate, batch))
-        else:
-            try:
-                if backend == "loky":
-                    n_workers = min(effective_n_jobs(n_jobs), math.ceil(n / batch_size))
-                    stream = _loky_stream(
-                        evaluate, _batches(rows, indices, batch_size), max(1, n_workers)
-                    )
-                else:
-                    stream = _threading_stream(
-                        evaluate, _batches(rows, indices, batch_size), n_jobs
-                    )
-                for batch in stream:
-                    accept(batch)
-            except Exception as exc:
-                if not _is_worker_crash(exc):
-                    raise
-                pending = [i for i in indices if i not in records]
-                warnings.warn(
-                    f"a worker process died ({type(exc).__name__}); {len(pending)} unfinished "
-                    "row(s) recorded as failed (kind='WorkerCrash'); rerun them",
-                    RuntimeWarning,
-                    stacklevel=2,
+        elif backend == "dask":
+            n_local = min(effective_n_jobs(n_jobs), math.ceil(n / batch_size))
+            with _dask_client(dask_address, max(1, n_local)) as (client, n_workers):
+                if auto_batch and dask_address is not None:
+                    batch_size = _auto_batch_size(n, n_workers)
+                stream = _dask_stream(
+                    client, evaluate, _batches(rows, indices, batch_size), n_workers
                 )
-                note = f"worker process died before this row finished: {exc}".splitlines()[0]
-                accept([failure_record(i, note, kind="WorkerCrash") for i in pending])
+                with contextlib.closing(stream):
+                    for batch in stream:
+                        accept(batch)
+        elif backend == "loky":
+            _loky_with_crash_isolation(evaluate, rows, indices, records, accept, n_jobs, batch_size)
+        else:
+            stream = _threading_stream(evaluate, _batches(rows, indices, batch_size), n_jobs)
+            for batch in stream:
+                accept(batch)
     finally:
         bar.close()
 
     return [records[i] for i in sorted(indices)]
+
+
+def _loky_with_crash_isolation(evaluate, rows, indices, records, accept, n_jobs, batch_size):
+    """Stream on the loky pool; when a worker dies (which breaks the whole pool), rerun
+    the rows that may have been in flight one at a time on a fresh one-worker pool, so
+    that only the row that kills its worker is recorded as ``WorkerCrash``, then go on
+    in parallel with the rest."""
+    from joblib import effective_n_jobs
+
+    by_index = dict(zip(indices, rows, strict=True))
+    remaining = list(indices)
+    while remaining:
+        n_jobs_now = min(effective_n_jobs(n_jobs), math.ceil(len(remaining) / batch_size))
+        n_workers = max(1, n_jobs_now)
+        try:
+            stream = _loky_stream(
+                evaluate,
+                _batches([by_index[i] for i in remaining], remaining, batch_size),
+                n_workers,
+            )
+            for batch in stream:
+                accept(batch)
+            return
+        except Exception as exc:
+            if not _is_worker_crash(exc):
+                raise
+            crash = exc
+        remaining = [i for i in remaining if i not in records]
+        suspects = remaining[: 2 * n_workers * batch_size]
+        warnings.warn(
+            f"a worker process died ({type(crash).__name__}); rerunning the {len(suspects)} "
+            "row(s) that were in flight one at a time to find the one that crashes",
+            RuntimeWarning,
+            stacklevel=3,
+        )
+        for i in suspects:
+            try:
+                for batch in _loky_stream(evaluate, iter([[(i, by_index[i])]]), 1):
+                    accept(batch)
+            except Exception as exc:
+                if not _is_worker_crash(exc):
+                    raise
+                note = f"worker process died while running this row: {exc}".splitlines()[0]
+                accept([failure_record(i, note, kind="WorkerCrash")])
+        remaining = [i for i in remaining if i not in records]
 
 
 #: Thread-pool variables pinned to 1 in workers (the list joblib's loky backend uses).
@@ -368,6 +431,115 @@ def _loky_stream(
     finally:  # interrupted (Ctrl-C, crash, on_result error): drop what has not started
         for fut in pending:
             fut.cancel()
+
+
+_DASK_MISSING = "the dask executor needs the 'dask' extra: pip install -e '.[dask]'"
+
+
+def _import_distributed():
+    try:
+        import distributed
+    except ImportError as error:
+        raise ImportError(f"{_DASK_MISSING} ({error})") from None
+    return distributed
+
+
+@contextlib.contextmanager
+def _dask_client(address: str | None, n_workers: int) -> Iterator[tuple[Any, int]]:
+    """A ``dask.distributed`` client and the number of batches to keep in flight per
+    round: the scheduler at ``address``, or a loopback ``LocalCluster`` of ``n_workers``
+    single-threaded worker processes (closed on exit)."""
+    distributed = _import_distributed()
+    import dask
+
+    if address is not None:
+        client = distributed.Client(address, set_as_default=False)
+        try:
+            threads = sum(client.nthreads().values())
+            yield client, max(1, threads)
+        finally:
+            client.close()
+        return
+
+    # The nannies put ``pre-spawn-environ`` into os.environ before spawning a worker
+    # (so numpy sees it at import), which leaks it into this process: restore it after.
+    thread_env = {var: "1" for var in _THREAD_VARS}
+    pre_spawn = {**dask.config.get("distributed.nanny.pre-spawn-environ", {}), **thread_env}
+    saved = {var: os.environ.get(var) for var in pre_spawn}
+    cluster = client = None
+    try:
+        with dask.config.set({"distributed.nanny.pre-spawn-environ": pre_spawn}):
+            cluster = distributed.LocalCluster(
+                n_workers=n_workers,
+                threads_per_worker=1,
+                processes=True,
+                host="127.0.0.1",
+                dashboard_address=None,
+                env=thread_env,
+            )
+        client = distributed.Client(cluster, set_as_default=False)
+        yield client, n_workers
+    finally:
+        if client is not None:
+            client.close()
+        if cluster is not None:
+            cluster.close()
+        for var, value in saved.items():
+            if value is None:
+                os.environ.pop(var, None)
+            else:
+                os.environ[var] = value
+
+
+def _dask_stream(
+    client: Any, evaluate: Evaluate, batches: Iterator[list], n_workers: int
+) -> Iterator[list[dict[str, Any]]]:
+    """Stream batches through a dask cluster as they complete, at most ``2 n_workers``
+    in flight. When a worker dies, dask reschedules the batches it held (running or
+    queued on it) and gives a batch up as ``KilledWorker`` after
+    ``distributed.scheduler.allowed-failures`` (3) deaths; such a batch comes back as
+    ``WorkerCrash`` failure records. Other errors propagate."""
+    from distributed import KilledWorker, as_completed
+
+    owed: dict[Any, tuple[Any, list[int]]] = {}  # key -> (future, sample indices)
+    queue = as_completed(loop=client.loop)
+    batches = iter(batches)
+
+    def submit() -> bool:
+        batch = next(batches, None)
+        if batch is None:
+            return False
+        future = client.submit(_evaluate_batch, evaluate, batch, pure=False)
+        owed[future.key] = (future, [i for i, _ in batch])
+        queue.add(future)
+        return True
+
+    try:
+        for _ in range(2 * n_workers):
+            if not submit():
+                break
+        for future in queue:
+            _, indices = owed.pop(future.key)
+            if future.status == "error":
+                exc = future.exception()
+                if not isinstance(exc, KilledWorker):
+                    raise exc
+                warnings.warn(
+                    f"a dask worker died running row(s) {indices} ({type(exc).__name__}); "
+                    "recorded as failed (kind='WorkerCrash'); rerun them",
+                    RuntimeWarning,
+                    stacklevel=4,
+                )
+                note = f"dask worker died before this row finished: {exc}".splitlines()[0]
+                result = [failure_record(i, note, kind="WorkerCrash") for i in indices]
+            else:
+                result = future.result()
+            future.release()
+            submit()
+            yield result
+    finally:  # interrupted (Ctrl-C, on_result error): drop what has not finished
+        if owed:
+            client.cancel([future for future, _ in owed.values()])
 
 
 def _is_worker_crash(exc: BaseException) -> bool:

@@ -79,7 +79,13 @@ SEGMENT_METRICS = {
 
 
 class SimulationError(RuntimeError):
-    """The integration stopped early: a non-physical state, NaN, or a step limit."""
+    """The integration stopped early: a non-physical state or NaN (``kind``
+    ``"diverged"``), the step limit (``"step-limit"``) or the wall-time limit
+    (``"timeout"``)."""
+
+    def __init__(self, message: str, kind: str = "diverged") -> None:
+        super().__init__(message)
+        self.kind = kind
 
 
 @dataclass(frozen=True)
@@ -98,6 +104,7 @@ class SimulationSettings:
     record: str
     settle_tolerance: float
     max_steps: int
+    max_wall_s: float
 
     def __post_init__(self) -> None:
         if self.method not in ("dopri5", "rk4"):
@@ -294,6 +301,7 @@ def run(
     peaks = np.full(PEAK.SIZE, np.inf)
     peaks[[PEAK.BIT_ACC_MAX, PEAK.BODY_ACC_MAX, PEAK.CUTTING_MAX]] = -np.inf
     y0 = np.ascontiguousarray(initial.state, dtype=np.float64)
+    deadline = time.perf_counter() + settings.max_wall_s if settings.max_wall_s > 0 else 0.0
     if settings.method == "dopri5":
         scale, rel = _error_scales(n_hand)
         status = integrate_dopri5(
@@ -319,6 +327,7 @@ def run(
             onset_times,
             peaks,
             stats,
+            deadline,
         )
     else:
         steps_per_sample = max(int(math.ceil(dt / settings.rk4_step_s - 1e-9)), 1)
@@ -339,10 +348,13 @@ def run(
             onset_times,
             peaks,
             stats,
+            deadline,
         )
     if status != 0:
+        kind = {3: "step-limit", 5: "timeout"}.get(int(status), "diverged")
         raise SimulationError(
-            f"integration stopped at t = {stats[STAT.T_STOP]:.6f} s: {STATUS[int(status)]}"
+            f"integration stopped at t = {stats[STAT.T_STOP]:.6f} s: {STATUS[int(status)]}",
+            kind,
         )
     times = t_out0 + dt * np.arange(n_out)
     first = int(round((t_measure - t_out0) / dt))

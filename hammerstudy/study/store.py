@@ -171,11 +171,16 @@ class StoreError(ValueError):
 # --------------------------------------------------------------------------- records
 
 
+#: Keys of a resolved config that say how a run is executed or recorded, not what is
+#: simulated: left out of the run id.
+EXECUTION_KEYS = ("rerun", "resume", "force", "study")
+
+
 def run_id(config: Mapping) -> str:
-    """The run id of a resolved config: the same hash as
-    :func:`hammerstudy.app.build.config_hash` (SHA-256 of the config and the package
-    version, first 16 hex digits)."""
-    text = json.dumps({"config": config, "version": __version__}, sort_keys=True, default=str)
+    """The run id of a resolved config: SHA-256 (first 16 hex digits) of the config
+    without its :data:`EXECUTION_KEYS` and of the package version."""
+    model = {k: v for k, v in config.items() if k not in EXECUTION_KEYS}
+    text = json.dumps({"config": model, "version": __version__}, sort_keys=True, default=str)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 

@@ -1,0 +1,101 @@
+"""One-line messages for bad input at the command line.
+
+Hydra reports a bad override with several lines (and the structured-config node it
+failed in); a user wants the key, the value and what is allowed. :func:`precheck`
+composes the command line's overrides the way the run will (each value of a sweep
+separately), converts them into model dataclasses and checks a design study's file,
+so that every bad input stops before Hydra starts, with :func:`one_line`'s message.
+"""
+
+from __future__ import annotations
+
+import difflib
+import re
+from collections.abc import Sequence
+
+from omegaconf import OmegaConf
+from omegaconf.errors import ConfigAttributeError, ConfigKeyError, ValidationError
+
+__all__ = ["one_line", "precheck", "split_sweeps"]
+
+_TYPE_NAMES = {"Float": "a number", "Integer": "an integer", "Boolean": "true or false"}
+
+
+def _known_keys(full_key: str) -> list[str]:
+    from .compose import compose
+
+    parent, _, _ = full_key.rpartition(".")
+    node = compose([]) if not parent else OmegaConf.select(compose([]), parent)
+    if node is None:
+        return []
+    return [f"{parent}.{k}" if parent else str(k) for k in node.keys()]
+
+
+def _root(error: BaseException) -> BaseException:
+    """Hydra wraps OmegaConf's error (which names the key) in its own; unwrap it."""
+    from hydra.errors import ConfigCompositionException
+
+    while isinstance(error, ConfigCompositionException):
+        cause = error.__cause__ or error.__context__
+        if cause is None:
+            break
+        error = cause
+    return error
+
+
+def one_line(error: BaseException) -> str:
+    """The error as one line naming the key and what is allowed."""
+    error = _root(error)
+    full_key = getattr(error, "full_key", None)
+    first = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
+    if isinstance(error, ConfigAttributeError | ConfigKeyError) and full_key:
+        close = difflib.get_close_matches(full_key, _known_keys(full_key), n=1)
+        hint = f"; did you mean {close[0]}?" if close else ""
+        return f"unknown configuration key {full_key!r}{hint}"
+    if isinstance(error, ValidationError) and full_key:
+        match = re.search(r"Value '(.*)' of type '(\w+)' could not be converted to (\w+)", first)
+        if match:
+            wanted = _TYPE_NAMES.get(match.group(3), match.group(3))
+            return f"{full_key} = {match.group(1)!r} is not allowed: must be {wanted}"
+        match = re.search(r"Value '(.*)' is not a valid bool", first)
+        if match:
+            return f"{full_key} = {match.group(1)!r} is not allowed: must be true or false"
+        return f"{full_key}: {first}"
+    if "Could not find" in first:  # Hydra: unknown group option
+        return first.replace("In 'config': ", "")
+    return first
+
+
+def split_sweeps(overrides: Sequence[str]) -> tuple[list[str], list[tuple[str, list[str]]]]:
+    """Plain overrides, and the sweeps ``key=a,b,c`` as (key, values)."""
+    plain, sweeps = [], []
+    for item in overrides:
+        key, sep, value = item.partition("=")
+        if sep and "," in value and not value.startswith(("[", "{", "'", '"')):
+            sweeps.append((key, value.split(",")))
+        else:
+            plain.append(item)
+    return plain, sweeps
+
+
+def precheck(overrides: Sequence[str]) -> None:
+    """Compose and convert every configuration the command line will run; raise on the
+    first bad one (with the error as Hydra's composition or our validation gives it)."""
+    from .build import _check_group_overrides, build_case
+    from .compose import compose
+
+    user = [o for o in overrides if not o.lstrip("+~").startswith(("hydra.", "hydra/"))]
+    for item in user:
+        if "=" not in item and not item.startswith("~"):
+            raise ValueError(f"override {item!r} has no value: write key=value "
+                             "(e.g. tool.speed_bpm=2600)")
+    plain, sweeps = split_sweeps(user)
+    variants = [plain] + [[*plain, f"{key}={value}"] for key, values in sweeps for value in values]
+    for variant in variants:
+        _check_group_overrides(variant)
+        cfg = compose(variant)
+        build_case(cfg)
+        if cfg.study.kind in ("grid", "sobol", "morris"):
+            from .studies import check_study
+
+            check_study(cfg)

@@ -1,0 +1,141 @@
+"""Studies that survive: failure isolation, kill-and-resume, resume and force.
+
+Every case runs the real command line (``python -m hammerstudy study=sobol ...``) on a
+small design: 2 factors, N = 8 (32 runs of 0.5 s simulated each).
+"""
+
+from __future__ import annotations
+
+import os
+import random
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+METRICS = ["handle_acc_hw_rms_m_s2", "cutting_force_peak_n", "p_uc_max_pa", "bit_acc_rms_m_s2"]
+
+
+@pytest.fixture(scope="module")
+def design(tmp_path_factory):
+    path = tmp_path_factory.mktemp("studies") / "resilience.yaml"
+    path.write_text(
+        "description: two factors, short runs\n"
+        "outputs: [handle_acc_hw_rms_m_s2, cutting_force_peak_n]\n"
+        "overrides: [sim.duration_s=0.5, sim.measure_s=0.2]\n"
+        "factors:\n"
+        "  tool.orifice_diameter_m: {relative: [0.9, 1.1]}\n"
+        "  tool.mass_striker_kg: [0.19, 0.21]\n"
+    )
+    return path
+
+
+def _command(design: Path, store: Path, *extra: str) -> list[str]:
+    return [sys.executable, "-m", "hammerstudy", "study=sobol", f"study.design={design}",
+            "study.n=8", "study.name=s", f"study.store_dir={store}", "study.progress=false",
+            f"hydra.run.dir={store}/run", *extra]
+
+
+def _run(design: Path, store: Path, *extra: str, env: dict | None = None):
+    done = subprocess.run(_command(design, store, *extra), cwd=ROOT, capture_output=True,
+                          text=True, timeout=300, env=dict(os.environ, **(env or {})))
+    return done
+
+
+def _rows(store: Path) -> pd.DataFrame:
+    frame = pd.read_parquet(store / "s" / "results.parquet")
+    return frame.sort_values("sample_index").reset_index(drop=True)
+
+
+@pytest.fixture(scope="module")
+def clean(design, tmp_path_factory):
+    store = tmp_path_factory.mktemp("clean")
+    done = _run(design, store)
+    assert done.returncode == 0, done.stderr
+    return _rows(store)
+
+
+def test_injected_failures_are_isolated_and_recorded(design, clean, tmp_path):
+    """A run that raises, one that diverges and one that kills its worker: the other
+    29 rows are present and equal to the clean study's, the three carry their reasons,
+    and the Sobol analysis imputes only because it is asked to, saying so."""
+    faults = {"HAMMERSTUDY_FAULTS": "raise@2,diverge@7,crash@11"}
+    refused = _run(design, tmp_path / "a", env=faults)
+    assert refused.returncode == 2
+    assert len(refused.stderr.strip().splitlines()) == 1
+    assert "study.impute" in refused.stderr and "3 failed" in refused.stderr
+
+    done = _run(design, tmp_path / "b", "study.impute=mean", env=faults)
+    assert done.returncode == 0, done.stderr
+    rows = _rows(tmp_path / "b")
+    assert rows["sample_index"].tolist() == list(range(32))
+    failed = rows[rows["status"] == "failed"].set_index("sample_index")
+    assert sorted(failed.index) == [2, 7, 11]
+    assert "fault injected" in failed.loc[2, "error"]
+    assert failed.loc[7, "error_kind"] == "diverged" and "non-physical" in failed.loc[7, "error"]
+    assert failed.loc[11, "error_kind"] in ("WorkerCrash", "crash")
+    good = rows[rows["status"] != "failed"]
+    reference = clean.set_index("sample_index").loc[good["sample_index"], METRICS]
+    assert (good.set_index("sample_index")[METRICS] == reference).all().all()
+    report = (tmp_path / "b" / "s" / "report.md").read_text()
+    assert "Imputation" in report and "mean" in report
+    assert "3 failed" in report
+
+
+def test_killed_study_resumes_to_the_clean_result(design, clean, tmp_path):
+    """SIGKILL to the whole process group (parent and workers) at a random moment after
+    the first rows are stored; the rerun resumes and the store equals the clean one,
+    row for row, each run once."""
+    store = tmp_path / "killed"
+    parts = store / "s" / "parts"
+    proc = subprocess.Popen(_command(design, store), cwd=ROOT, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL, start_new_session=True)
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and not list(parts.glob("part-*.parquet")):
+        if proc.poll() is not None:
+            break
+        time.sleep(0.05)
+    time.sleep(random.Random().uniform(0.0, 0.5))
+    killed = proc.poll() is None
+    if killed:
+        os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait(timeout=60)
+    stored_before = len(list(parts.glob("part-*.parquet"))) if parts.is_dir() else 0
+
+    done = _run(design, store)
+    assert done.returncode == 0, done.stderr
+    rows = _rows(store)
+    assert rows["sample_index"].tolist() == list(range(32))  # each run once
+    assert (rows[METRICS] == clean[METRICS]).all().all()
+    assert (rows["run_id"] == clean["run_id"]).all()
+    if killed and stored_before:
+        assert "resuming" in done.stdout
+
+
+def test_resume_skips_stored_runs_and_force_reruns_them(design, clean, tmp_path):
+    store = tmp_path / "again"
+    first = _run(design, store)
+    assert first.returncode == 0, first.stderr
+    stamp = _rows(store)["finished_at"]
+    again = _run(design, store)
+    assert again.returncode == 0 and "32 of 32 runs already stored" in again.stdout
+    assert (_rows(store)["finished_at"] == stamp).all()
+    forced = _run(design, store, "force=true")
+    assert forced.returncode == 0, forced.stderr
+    rows = _rows(store)
+    assert len(rows) == 32 and (rows["finished_at"] > stamp).all()
+    assert (rows[METRICS] == clean[METRICS]).all().all()
+
+
+def test_per_run_wall_time_limit_is_a_recorded_timeout(design, tmp_path):
+    done = _run(design, tmp_path, "sim.max_wall_s=1e-6", "study.impute=mean")
+    assert done.returncode == 2  # every row timed out: nothing to analyse
+    rows = pd.read_parquet(tmp_path / "s" / "results.parquet")
+    assert len(rows) == 32
+    assert set(rows["error_kind"]) == {"timeout"}
+    assert rows["error"].str.contains("wall-time limit").all()
