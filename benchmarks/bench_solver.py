@@ -71,6 +71,7 @@ from hammerstudy.app import build as build_module
 from hammerstudy.kernel import hammer as kernel_hammer
 from hammerstudy.kernel.hammer import PEAK, STAT, pack_parameters
 from hammerstudy.study import simulate as simulate_module
+from hammerstudy.study.simulate import METRIC_NAMES, SEGMENT_METRICS
 
 #: The benchmark case: the nominal configuration, 1 s simulated, metrics over 0.5 s.
 SIMULATED_SECONDS = 1.0
@@ -87,23 +88,11 @@ TARGET_METRIC_DIFFERENCE_PERCENT = 0.5
 
 #: Physical metrics compared between solvers (relative difference), in display order;
 #: any other metric of ``_reduce`` that is neither a count nor a diagnostic joins them.
-COMPARED_METRICS = (
-    "p_uc_max_pa",
-    "p_uc_min_pa",
-    "blow_frequency_hz",
-    "cycle_frequency_hz",
-    "bit_acc_peak_down_m_s2",
-    "bit_acc_peak_up_m_s2",
-    "bit_acc_rms_m_s2",
-    "handle_acc_rms_m_s2",
-    "handle_acc_hw_rms_m_s2",
-    "handle_acc_peak_down_m_s2",
-    "handle_acc_peak_up_m_s2",
-    "cutting_force_peak_n",
-    "fingers_acc_rms_m_s2",
-    "palm_acc_rms_m_s2",
-    "forearm_acc_rms_m_s2",
-    "upper_arm_acc_rms_m_s2",
+#: Physical metrics compared between solvers: the simulation's metrics without its
+#: counts and cycle diagnostics, then the hand-arm segments.
+COMPARED_METRICS = tuple(
+    name for name in (*METRIC_NAMES, *SEGMENT_METRICS.values())
+    if not name.endswith(("_per_rev", "_error", "_drift", "_max")) or name.endswith("_pa")
 )
 #: Event counts, compared for equality.
 COUNTED_METRICS = (

@@ -139,3 +139,17 @@ def test_per_run_wall_time_limit_is_a_recorded_timeout(design, tmp_path):
     assert len(rows) == 32
     assert set(rows["error_kind"]) == {"timeout"}
     assert rows["error"].str.contains("wall-time limit").all()
+
+
+def test_sweep_resumes_in_the_same_sweep_directory(tmp_path):
+    command = [sys.executable, "-m", "hammerstudy", "-m", "sim.duration_s=0.5",
+               "sim.measure_s=0.2", "tool.speed_bpm=1830,2600", f"hydra.sweep.dir={tmp_path}"]
+    first = subprocess.run(command, cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert first.returncode == 0, first.stderr
+    before = pd.read_parquet(tmp_path / "results.parquet").sort_values("sample_index")
+    again = subprocess.run(command, cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert again.returncode == 0, again.stderr
+    assert again.stdout.count("already stored") == 2
+    after = pd.read_parquet(tmp_path / "results.parquet").sort_values("sample_index")
+    assert len(after) == 2
+    assert (after["finished_at"].to_numpy() == before["finished_at"].to_numpy()).all()

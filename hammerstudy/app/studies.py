@@ -335,6 +335,8 @@ def _analyse(study, study_file, factors, problem, samples, store, study_id, root
             metrics=outputs,
             variant=None,
             title=f"Grid study {study_id}",
+            study_id=study_id,
+            extra_lines=extra,
         )
         return
     values = {

@@ -561,21 +561,21 @@ def integrate_dopri5(
     k1 = np.empty(ns)
     k2 = np.empty(ns)
     k3 = np.empty(ns)
-    k4 = np.empty(ns)  # noqa: E702
+    k4 = np.empty(ns)
     k5 = np.empty(ns)
     k6 = np.empty(ns)
-    k7 = np.empty(ns)  # noqa: E702
+    k7 = np.empty(ns)
     ytmp = np.empty(ns)
     ynew = np.empty(ns)
-    yint = np.empty(ns)  # noqa: E702
+    yint = np.empty(ns)
     r2 = np.empty(ns)
     r3 = np.empty(ns)
     r4 = np.empty(ns)
-    r5 = np.empty(ns)  # noqa: E702
+    r5 = np.empty(ns)
     dy = np.empty(ns)
     sw_old = np.empty(N_SWITCHES)
     sw_new = np.empty(N_SWITCHES)
-    sw_mid = np.empty(N_SWITCHES)  # noqa: E702,E501
+    sw_mid = np.empty(N_SWITCHES)
 
     y = y0.copy()
     t = t0
@@ -793,11 +793,11 @@ def integrate_rk4(
     k1 = np.empty(ns)
     k2 = np.empty(ns)
     k3 = np.empty(ns)
-    k4 = np.empty(ns)  # noqa: E702
+    k4 = np.empty(ns)
     ytmp = np.empty(ns)
     dy = np.empty(ns)
     sw_old = np.empty(N_SWITCHES)
-    sw_new = np.empty(N_SWITCHES)  # noqa: E702
+    sw_new = np.empty(N_SWITCHES)
     y = y0.copy()
     switches(y, p, sw_old)
     if n_lead == 0:

@@ -42,7 +42,8 @@ per variant. With several swept factors the other factors are shown as follows
 (``others="auto"``): when they take at most ``max_lines`` combinations, one line per
 combination (line style/marker per combination); beyond that, the mean over the
 other factors with a min–max band, so the plot stays readable. ``others="lines"`` or
-``"band"`` forces one mode. Rows whose ``status`` is not ``"ok"`` (failed runs), and
+``"band"`` forces one mode. Rows whose ``status`` is not ``"ok"`` or ``"weak-regime"``
+(failed runs), and
 rows whose metric is NaN/inf, are skipped and counted in the report.
 ``grid_summary.csv`` holds ``metric, factor, level, variant, n, mean, min, max``.
 
@@ -76,6 +77,9 @@ __all__ = [
 
 #: Record columns that are bookkeeping, never metrics (see the runner).
 META_COLUMNS = ("sample_index", "status", "error", "kind")
+#: Row statuses whose metrics a grid report plots (the store's ``ok`` and
+#: ``weak-regime``; ``failed`` rows have none).
+PLOTTED_STATUSES = ("ok", "weak-regime")
 
 _DIGITS = 3
 
@@ -934,13 +938,15 @@ def write_grid_report(
     data = frame.copy()
     if "status" in data.columns:
         status = data["status"].astype(object).where(data["status"].notna(), "ok")
-        failed_mask = status.astype(str) != "ok"
+        # weak-regime runs have metrics (the tool ran, but not its settled working cycle)
+        failed_mask = ~status.astype(str).isin(PLOTTED_STATUSES)
         status_counts = status[failed_mask].astype(str).value_counts()
     else:
         failed_mask = pd.Series(False, index=data.index)
         status_counts = pd.Series(dtype=int)
     n_total = len(data)
     n_failed = int(failed_mask.sum())
+    n_weak = int((data["status"] == "weak-regime").sum()) if "status" in data.columns else 0
     data = data[~failed_mask]
     data["_variant"] = (
         data[variant].astype(object).where(data[variant].notna(), "(none)") if variant else None
@@ -964,6 +970,7 @@ def write_grid_report(
                 else ""
             ),
         ),
+        ("runs in weak regimes (plotted)", str(n_weak)),
         ("swept factors", ", ".join(f"`{f}`" for f in factors)),
         ("variant", f"`{variant}`" if variant else "—"),
     ]
