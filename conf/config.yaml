@@ -11,7 +11,7 @@ defaults:
   - _self_
 
 rerun: "off"     # off | save (an .rrd in the run directory) | spawn (open the viewer)
-resume: true     # skip runs already stored with status ok in the same store
+resume: true     # skip runs already stored (status ok or weak-regime) in the same store
 force: false     # rerun them anyway
 
 hydra:

@@ -7,27 +7,46 @@ the ISO 5349-1 metrics of hand-transmitted vibration.
 >>> import hammerstudy as hs                                  # doctest: +SKIP
 >>> m = hs.hand_arm_model("adewusi_6dof_p75", glove="dong_air_bladder")
 >>> res = hs.simulate(["tool.speed_bpm=2600", "hav=iso10068_4dof"])
+
+The names below are imported on first use, so that importing a lower layer
+(``hammerstudy.models``, ``.kernel``, ``.metrics``) loads neither Hydra nor pandas.
 """
+
+from __future__ import annotations
+
+import importlib
 
 __version__ = "0.1.0"
 
-from .app.build import simulate  # noqa: E402
-from .app.build_hand_arm import hand_arm_from_overrides as _hand_arm_from_overrides  # noqa: E402
-from .metrics import weighted_rms, wh_weighting  # noqa: E402
-from .models.contact import identify_contact  # noqa: E402
+#: public name -> (module, attribute)
+_PUBLIC = {
+    "simulate": ("hammerstudy.app.build", "simulate"),
+    "identify_contact": ("hammerstudy.models.contact", "identify_contact"),
+    "weighted_rms": ("hammerstudy.metrics", "weighted_rms"),
+    "wh_weighting": ("hammerstudy.metrics", "wh_weighting"),
+}
+
+__all__ = ["__version__", "hand_arm_model", *_PUBLIC]
 
 
 def hand_arm_model(name: str, glove: str | None = None, overrides=()):
     """The linear hand-arm model ``conf/hav/<name>.yaml``, bare (``glove=None``) or
     with ``conf/glove/<glove>.yaml``; see :class:`hammerstudy.models.hand_arm.HandArmModel`."""
-    return _hand_arm_from_overrides(name, "none" if glove is None else glove, overrides)
+    from .app.build_hand_arm import hand_arm_from_overrides
+
+    return hand_arm_from_overrides(name, "none" if glove is None else glove, overrides)
 
 
-__all__ = [
-    "__version__",
-    "hand_arm_model",
-    "identify_contact",
-    "simulate",
-    "weighted_rms",
-    "wh_weighting",
-]
+def __getattr__(name: str):
+    if name in _PUBLIC:
+        module, attribute = _PUBLIC[name]
+        value = getattr(importlib.import_module(module), attribute)
+        globals()[name] = value
+        return value
+    if name == "results":
+        return importlib.import_module("hammerstudy.results")
+    raise AttributeError(f"module 'hammerstudy' has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted([*globals(), *_PUBLIC, "results"])

@@ -153,3 +153,20 @@ def test_sweep_resumes_in_the_same_sweep_directory(tmp_path):
     after = pd.read_parquet(tmp_path / "results.parquet").sort_values("sample_index")
     assert len(after) == 2
     assert (after["finished_at"].to_numpy() == before["finished_at"].to_numpy()).all()
+
+
+def test_rerun_after_failures_retries_only_them_and_analyses_one_row_per_sample(
+    design, clean, tmp_path
+):
+    faults = {"HAMMERSTUDY_FAULTS": "raise@2,diverge@7,crash@11"}
+    first = _run(design, tmp_path, "study.impute=mean", env=faults)
+    assert first.returncode == 0, first.stderr
+    again = _run(design, tmp_path)  # no faults now: resume retries the 3 failed rows
+    assert again.returncode == 0, again.stderr
+    assert "29 of 32 runs already stored" in again.stdout
+    rows = _rows(tmp_path)
+    good = rows[rows["status"] != "failed"].drop_duplicates("sample_index")
+    assert good["sample_index"].tolist() == list(range(32))
+    assert (good[METRICS].to_numpy() == clean[METRICS].to_numpy()).all()
+    report = (tmp_path / "s" / "report.md").read_text()
+    assert "Imputation: none" in report

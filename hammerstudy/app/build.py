@@ -8,6 +8,9 @@ nothing below this module sees OmegaConf.
 from __future__ import annotations
 
 import dataclasses
+import hashlib
+import os
+import tempfile
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -33,7 +36,7 @@ __all__ = ["Case", "build_case", "run_case", "simulate", "config_hash", "continu
 
 #: Override prefixes that a continuation's nominal run keeps (hand, glove, solver);
 #: tool and workpiece changes are what the continuation moves away from.
-_NOMINAL_KEEPS = ("hav", "glove", "solver", "sim.", "+sim.", "~sim.")
+_NOMINAL_KEEPS = ("hav", "glove", "solver", "sim.")
 
 
 @dataclass(frozen=True)
@@ -103,24 +106,33 @@ def _cache_dir() -> Path:
 _MEMORY: dict[str, InitialState] = {}
 
 
+def _kernel_stamp() -> str:
+    """A digest of the kernel's and the model's source: a cached settled state is only
+    reused by the code that computed it."""
+    from ..kernel import hammer as kernel
+    from ..models import hammer as model
+
+    text = Path(kernel.__file__).read_bytes() + Path(model.__file__).read_bytes()
+    return hashlib.sha256(text).hexdigest()[:8]
+
+
 def continuation_state(overrides: Sequence[str] = ()) -> InitialState:
     """The settled nominal cycle to continue from: the final state of a static-start
     run with the default tool and workpiece and the given hand, glove and solver
     overrides. Computed once per configuration, kept in memory and on disk
     (``outputs/.cache/continuation``)."""
     keep = [o for o in overrides if o.lstrip("+~").startswith(_NOMINAL_KEEPS)]
-    keep = [o for o in keep if not o.startswith("sim.initial_state")]
+    keep = [o for o in keep if not o.lstrip("+~").startswith("sim.initial_state")]
     cfg = compose([*keep, "sim.initial_state=static"])
     case = build_case(cfg)
     key = case.config_hash
     if key in _MEMORY:
         return _MEMORY[key]
-    path = _cache_dir() / f"{key}.npz"
+    path = _cache_dir() / f"{key}-{_kernel_stamp()}.npz"
     if path.is_file():
-        data = np.load(path)
-        state = InitialState(
-            data["state"], float(data["phase"]), float(data["reference"]), "continuation"
-        )
+        with np.load(path) as data:
+            state = InitialState(data["state"].copy(), float(data["phase"]),
+                                 float(data["reference"]), "continuation")
     else:
         result = run(case.tool, case.workpiece, case.hand, case.settings)
         state = InitialState(
@@ -130,11 +142,12 @@ def continuation_state(overrides: Sequence[str] = ()) -> InitialState:
             "continuation",
         )
         path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_suffix(".tmp.npz")
-        np.savez(
-            tmp, state=state.state, phase=state.crank_phase_rad, reference=state.handle_reference_m
-        )
-        tmp.replace(path)
+        # a unique temporary name: parallel workers may write the same entry at once
+        handle, tmp = tempfile.mkstemp(dir=path.parent, suffix=".npz.tmp")
+        with os.fdopen(handle, "wb") as stream:
+            np.savez(stream, state=state.state, phase=state.crank_phase_rad,
+                     reference=state.handle_reference_m)
+        os.replace(tmp, path)
     _MEMORY[key] = state
     return state
 

@@ -1,10 +1,10 @@
 """Hand-arm models from the Hydra configuration (``hav=<option>``, ``glove=<option>``).
 
-The app layer's converter for the hand-arm groups: it composes the configuration,
-checks the ranges of the structured config (:func:`hammerstudy.app.schema.validate`),
-turns ``cfg.hav`` / ``cfg.glove`` into the frozen parameter dataclasses of
-:mod:`hammerstudy.models.hand_arm` and builds the model. Nothing beyond this module
-sees OmegaConf.
+The app layer's converter for the hand-arm groups: it checks the ranges of the
+structured config (:func:`hammerstudy.app.schema.validate`), turns ``cfg.hav`` /
+``cfg.glove`` into the frozen parameter dataclasses of
+:mod:`hammerstudy.models.hand_arm` and builds the model; ``hand_arm_from_overrides``
+composes the configuration first.
 """
 
 from __future__ import annotations

@@ -59,9 +59,7 @@ class CollectSweep(Callback):
     """``on_multirun_end``: gather every job's part into the sweep's ``results.parquet``."""
 
     def on_multirun_end(self, config: DictConfig, **kwargs: Any) -> None:
-        swept = []
-        for item in config.hydra.overrides.task:
-            key, _, value = item.partition("=")
-            if "," in value or value.startswith(("range(", "choice(", "interval(")):
-                swept.append(key.lstrip("+~"))
-        collect_sweep(Path(config.hydra.sweep.dir), swept)
+        from .errors import split_sweeps
+
+        _, sweeps = split_sweeps(list(config.hydra.overrides.task))
+        collect_sweep(Path(config.hydra.sweep.dir), [key.lstrip("+~") for key, _ in sweeps])

@@ -1,7 +1,7 @@
 """Compose the Hydra configuration outside a Hydra app (``hs.simulate``, tests).
 
-This module and :mod:`hammerstudy.app.main` are the only places that see OmegaConf
-objects; everything they hand on is a plain dataclass.
+The app layer (:mod:`hammerstudy.app`) is the only one that sees OmegaConf objects;
+what it hands to the layers below is plain dataclasses, dicts and arrays.
 """
 
 from __future__ import annotations

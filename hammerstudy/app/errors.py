@@ -67,14 +67,16 @@ def one_line(error: BaseException) -> str:
 
 
 def split_sweeps(overrides: Sequence[str]) -> tuple[list[str], list[tuple[str, list[str]]]]:
-    """Plain overrides, and the sweeps ``key=a,b,c`` as (key, values)."""
+    """Plain overrides, and the sweeps as (key, values), by Hydra's own override parser
+    (``a,b,c``, ``range(...)``, ``choice(...)``, ``glob(...)``)."""
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
     plain, sweeps = [], []
-    for item in overrides:
-        key, sep, value = item.partition("=")
-        if sep and "," in value and not value.startswith(("[", "{", "'", '"')):
-            sweeps.append((key, value.split(",")))
+    for parsed in OverridesParser.create().parse_overrides(list(overrides)):
+        if parsed.is_sweep_override():
+            sweeps.append((parsed.get_key_element(), list(parsed.sweep_string_iterator())))
         else:
-            plain.append(item)
+            plain.append(parsed.input_line)
     return plain, sweeps
 
 

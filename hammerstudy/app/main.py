@@ -30,27 +30,13 @@ from omegaconf import DictConfig
 
 from ..study.simulate import SimulationError
 from ..study.store import RunStore, record_failure, record_from_result
+from ..study.thesis import nominal_thesis_values
 from .build import build_case, run_case
 from .compose import CONF_DIR
 from .errors import one_line, precheck
 from .schema import ConfigRangeError, register_schemas
 
 log = logging.getLogger("hammerstudy")
-
-#: The thesis's nominal values (MODEL.md §3), shown beside ours for the default run.
-NOMINAL_THESIS = {
-    "p_uc_max_pa": 483007.0,
-    "p_uc_min_pa": 82049.0,
-    "blow_frequency_hz": 30.5,
-    "bit_acc_peak_down_m_s2": 8297.81,
-    "bit_acc_peak_up_m_s2": 7398.40,
-    "bit_acc_rms_m_s2": 975.55,
-    "handle_acc_rms_m_s2": 18.74,
-    "handle_acc_hw_rms_m_s2": 7.33,
-    "handle_acc_peak_down_m_s2": 28.87,
-    "handle_acc_peak_up_m_s2": 51.16,
-    "cutting_force_peak_n": 3755.85,
-}
 
 _DEBUG = False
 _USER_ERRORS = (ConfigRangeError, ValueError, SimulationError)
@@ -105,7 +91,10 @@ def _main(cfg: DictConfig) -> float:
         if kind == "chapter4":
             from .reports import main as reports_main
 
-            return float(reports_main(["chapter4", "--out", hydra_cfg.runtime.output_dir]))
+            extra = [o for o in overrides if o.lstrip("+~").startswith(("sim.", "solver"))]
+            args = ["chapter4", "--out", hydra_cfg.runtime.output_dir,
+                    "--jobs", str(cfg.study.n_jobs), *extra]
+            return float(reports_main(args))
     except _USER_ERRORS as error:
         _fail(error)
     return _single(cfg, overrides, hydra_cfg)
@@ -144,7 +133,7 @@ def _single(cfg: DictConfig, overrides: list[str], hydra_cfg) -> float:
         )
         log.error("job %d failed: %s", index, error)
         return math.nan
-    reference = NOMINAL_THESIS if _is_nominal(overrides) else None
+    reference = nominal_thesis_values() if _is_nominal(overrides) else None
     print(format_metrics(result.metrics, result.regime, reference))
     record = record_from_result(
         result,
@@ -190,10 +179,13 @@ def main() -> None:
     if "--debug" in sys.argv:
         sys.argv.remove("--debug")
         _DEBUG = True
-    overrides = [a for a in sys.argv[1:] if not a.startswith("-")]
+    from hydra._internal.utils import get_args_parser
+
+    args, _ = get_args_parser().parse_known_args(sys.argv[1:])
+    overrides = list(args.overrides or [])
     if _DEBUG:
         os.environ["HYDRA_FULL_ERROR"] = "1"
-    if not any(a in ("--help", "-h", "--hydra-help") for a in sys.argv):
+    if not (args.help or args.hydra_help or args.cfg or args.info or args.shell_completion):
         try:
             precheck(overrides)
         except Exception as error:  # noqa: BLE001 - every bad input ends in one line

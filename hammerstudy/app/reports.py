@@ -12,13 +12,13 @@ from __future__ import annotations
 import argparse
 import csv
 import math
+import sys
 from pathlib import Path
 
 import yaml
 from omegaconf import OmegaConf
 
 from ..study.hand_arm_report import BENT_ARM_OPTIONS, GLOVE_OPTION, HAV_OPTIONS, write_report
-from ..study.simulate import SimulationError
 from ..study.thesis import (
     Chapter4Spec,
     case_overrides,
@@ -48,8 +48,8 @@ def hand_arm_cases():
 def _simulate_case(overrides: tuple[str, ...]) -> dict:
     try:
         result = simulate(list(overrides))
-    except (SimulationError, ValueError) as error:
-        return {"error": str(error)}
+    except Exception as error:  # noqa: BLE001 - a failed case is a row, not a crash
+        return {"error": f"{type(error).__name__}: {error}".splitlines()[0]}
     return dict(result.metrics, regime=result.regime)
 
 
@@ -59,8 +59,16 @@ def chapter4_spec() -> Chapter4Spec:
     return Chapter4Spec.from_mapping(yaml.safe_load(path.read_text()), str(path))
 
 
-def chapter4_comparison(n_jobs: int = 2) -> list[dict]:
-    """Simulate every Chapter-4 case once and compare it with the thesis (rows of dicts)."""
+def chapter4_comparison(n_jobs: int = 2, extra: tuple[str, ...] = ()) -> list[dict]:
+    """Simulate every Chapter-4 case once and compare it with the thesis (rows of dicts).
+
+    ``extra`` overrides (solver and ``sim.*`` settings, e.g. ``solver=rk4``) apply to
+    every case; tool, hand and workpiece changes would contradict the cases and are
+    refused."""
+    for item in extra:
+        if not item.lstrip("+~").startswith(("sim.", "solver")):
+            raise ValueError(f"study=chapter4 takes only solver and sim.* overrides, not {item!r}: "
+                             "the thesis's cases set the tool, hand and workpiece")
     from joblib import Parallel, delayed
 
     spec = chapter4_spec()
@@ -77,7 +85,7 @@ def chapter4_comparison(n_jobs: int = 2) -> list[dict]:
         if overrides is not None:
             by_overrides.setdefault(tuple(overrides), []).append((row.table, row.case))
     unique = list(by_overrides)
-    results = Parallel(n_jobs=n_jobs)(delayed(_simulate_case)(o) for o in unique)
+    results = Parallel(n_jobs=n_jobs)(delayed(_simulate_case)((*o, *extra)) for o in unique)
     ours = {}
     for overrides, metrics in zip(unique, results, strict=True):
         for key in by_overrides[overrides]:
@@ -113,12 +121,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("report", choices=("hand-arm", "chapter4"))
     parser.add_argument("--out", type=Path, default=None, help="output directory")
     parser.add_argument("--jobs", type=int, default=2, help="parallel simulations (chapter4)")
+    parser.add_argument("overrides", nargs="*", help="solver and sim.* overrides (chapter4)")
     args = parser.parse_args(argv)
     if args.report == "hand-arm":
         return write_report(hand_arm_cases(), args.out or Path("outputs/hand_arm_report"))
     out = args.out or Path("outputs/thesis_comparison")
     out.mkdir(parents=True, exist_ok=True)
-    table = chapter4_comparison(args.jobs)
+    table = chapter4_comparison(args.jobs, tuple(args.overrides))
+    if not table:
+        print("no Chapter-4 case ran", file=sys.stderr)
+        return 1
     _print_chapter4(table)
     path = out / "chapter4.csv"
     with path.open("w", newline="") as handle:

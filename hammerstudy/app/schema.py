@@ -229,7 +229,7 @@ class ToolSchema:
     speed_bpm: float = positive("bpm")
     min_speed_bpm: float = positive("bpm")
     max_speed_bpm: float = positive("bpm")
-    allow_speed_outside_range: bool = False
+    allow_speed_outside_range: bool = MISSING
     crank_radius_m: float = positive("m")
     rod_length_m: float = positive("m")
     upper_chamber_area_m2: float = positive("m^2")
@@ -262,8 +262,8 @@ class ToolSchema:
     atmospheric_density_kg_m3: float = positive("kg/m^3")
     heat_capacity_ratio: float = ranged(1.0, 5.0 / 3.0, open_low=True)
     gravity_m_s2: float = non_negative("m/s^2")
-    choked_flow: bool = False
-    clip_contact_forces: bool = False
+    choked_flow: bool = MISSING
+    clip_contact_forces: bool = MISSING
     leak_area_m2: float = non_negative("m^2")
 
 
@@ -275,7 +275,7 @@ class WorkpieceSchema:
     elastic_stiffness_n_per_m: float = positive("N/m")
     plastic_stiffness_n_per_m: float = positive("N/m")
     plastic_damping_ns_per_m: float = positive("N s/m")
-    tip_separation: bool = False
+    tip_separation: bool = MISSING
 
 
 @dataclass

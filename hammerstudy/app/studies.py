@@ -31,6 +31,7 @@ import numpy as np
 import yaml
 from omegaconf import DictConfig, OmegaConf
 
+from .. import __version__
 from ..study.design import (
     Factor,
     check_power_of_two,
@@ -42,7 +43,7 @@ from ..study.design import (
 )
 from ..study.runner import run_design
 from ..study.simulate import METRIC_NAMES, SEGMENT_METRICS
-from ..study.store import RunStore, record_failure, record_from_result
+from ..study.store import EXECUTION_KEYS, RunStore, record_failure, record_from_result
 from .compose import CONF_DIR
 
 __all__ = [
@@ -173,7 +174,7 @@ def evaluate_row(
     except Exception as error:  # noqa: BLE001 - every failure becomes a row
         kind = getattr(error, "kind", "exception")
         return record_failure(
-            None,
+            _config_of(overrides),
             study_id=study_id,
             sample_index=index,
             error=error,
@@ -192,6 +193,17 @@ def evaluate_row(
     return record
 
 
+def _config_of(overrides) -> dict | None:
+    """The resolved config of a row (its run id is that of a success), or None when the
+    overrides do not even compose."""
+    from .compose import compose
+
+    try:
+        return OmegaConf.to_container(compose(list(overrides)), resolve=True)
+    except Exception:  # noqa: BLE001 - then the run id is the hash of the overrides
+        return None
+
+
 def _normalise(records: list[dict], study_id: str, group_choices: dict, overrides_of) -> list[dict]:
     """Runner failure records (a crashed worker) become store rows too."""
     out = []
@@ -200,25 +212,48 @@ def _normalise(records: list[dict], study_id: str, group_choices: dict, override
             out.append({k: v for k, v in rec.items() if k != "kind"})
             continue
         index = int(rec["sample_index"])
-        out.append(record_failure(None, study_id=study_id, sample_index=index,
+        overrides = overrides_of(index)
+        out.append(record_failure(_config_of(overrides), study_id=study_id, sample_index=index,
                                   error=rec.get("error") or "worker failed",
                                   kind=rec.get("kind") or "crash",
-                                  group_choices=group_choices, overrides=overrides_of(index)))
+                                  group_choices=group_choices, overrides=overrides))
     return out
 
 
+#: Study settings that decide which runs a design holds; the others (workers, executor,
+#: progress, store, bootstrap) say how it is run or analysed and leave its id alone.
+DESIGN_FIELDS = ("kind", "design", "n", "second_order", "levels", "trajectories", "seed")
+
+
 def _study_id(kind: str, study_file: StudyFile, cfg: DictConfig, base: tuple[str, ...]) -> str:
+    """``<kind>-<design>-<hash>``: the hash of the design settings, the study file, the
+    resolved configuration every row starts from and the package version, so that a
+    changed value in ``conf/`` or a new version starts a new study."""
+    resolved = OmegaConf.to_container(cfg, resolve=True)
+    model = {k: v for k, v in resolved.items() if k not in EXECUTION_KEYS}
     text = json.dumps(
         {
-            "kind": kind,
-            "design": study_file.name,
-            "study": OmegaConf.to_container(cfg.study, resolve=True),
+            "design": {f: resolved["study"][f] for f in DESIGN_FIELDS},
+            "config": model,
             "base": list(base),
             "file": study_file.path.read_text(),
+            "version": __version__,
         },
         sort_keys=True,
+        default=str,
     )
     return f"{kind}-{study_file.name}-{hashlib.sha256(text.encode()).hexdigest()[:8]}"
+
+
+def _one_per_sample(frame):
+    """The row of each sample index the analysis uses: a successful one if any (a retry
+    after a failure), else the latest."""
+    if frame.empty:
+        return frame
+    order = frame.assign(_failed=frame["status"] == "failed").sort_values(
+        ["sample_index", "_failed", "finished_at"], ascending=[True, True, False]
+    )
+    return order.drop_duplicates("sample_index").drop(columns="_failed")
 
 
 def check_study(cfg: DictConfig) -> None:
@@ -280,7 +315,7 @@ def run_study(cfg: DictConfig, overrides: list[str], group_choices: dict) -> Pat
             ),
         )
     store.collect()
-    summary = failure_summary(store.read(study_id))
+    summary = failure_summary(_one_per_sample(store.read(study_id)))
     log.info("study %s: %d rows stored; %s", study_id, len(rows), summary or "no failures")
     _analyse(study, study_file, factors, problem, samples, store, study_id, root, summary)
     return root
@@ -313,7 +348,7 @@ def _analyse(study, study_file, factors, problem, samples, store, study_id, root
     from ..study import report as report_module
     from ..study.sensitivity import analyze_morris, analyze_sobol, convergence
 
-    frame = store.read(study_id).sort_values("sample_index")
+    frame = _one_per_sample(store.read(study_id))
     outputs = list(study_file.outputs) or ["handle_acc_hw_rms_m_s2"]
     report_module.check_metrics(outputs, [c for c in frame.columns if c in KNOWN_METRICS])
     failed = int((frame["status"] == "failed").sum())
@@ -344,9 +379,21 @@ def _analyse(study, study_file, factors, problem, samples, store, study_id, root
         for m in outputs
     }
     if study.kind == "morris":
-        results = analyze_morris(problem, samples, values, seed=study.seed)
+        impute = None if study.impute == "none" else study.impute
+        try:
+            results = analyze_morris(problem, samples, values, seed=study.seed, impute=impute,
+                                     num_resamples=study.num_resamples,
+                                     conf_level=study.conf_level)
+        except ValueError as error:
+            raise ValueError(
+                f"Morris analysis of {study_id} refused: {str(error).splitlines()[0]} "
+                f"({summary}); run the study again to retry the failed rows, or set "
+                "study.impute=mean|median"
+            ) from error
         report_module.write_morris_report(
-            root, results, title=f"Morris screening {study_id}", study_id=study_id
+            root, results, title=f"Morris screening {study_id}", study_id=study_id,
+            trajectories=study.trajectories, levels=study.levels, seed=study.seed,
+            n_runs=len(frame), n_failed=failed, factors=factors, extra_lines=extra,
         )
         return
     impute = None if study.impute == "none" else study.impute

@@ -38,13 +38,9 @@ sampling and 1.3 % for 20 kHz. Above 0.4 fs (where ``|W_h| < 4e-4`` for fs ≥
 10 kHz) the digital magnitude rises above the analog one (up to ×1.8 at fs/2). Its
 phase is not matched to the analog filter; r.m.s. values depend on magnitude only.
 
-Timing (2-core container, 0.5 s record at 200 kHz = 100 000 samples, best of 15):
-fft 0.51 ms per call, filter 0.85 ms (0.52 ms without the warm-up), third-octave
-0.73 ms; the fft weights cost 2.3 ms to evaluate, hence cached per (N, fs) — a
-straightforward implementation evaluating ``W_h`` (or building the filter) on every
-call would spend most of its time there. Decimating first does not pay: a polyphase
-decimation of the record costs as much as the whole fft path. To repeat:
-``python -c "from hammerstudy.metrics.weighting import _benchmark; _benchmark()"``.
+The FFT weights are cached per (record length, sampling rate): evaluating ``W_h`` on
+every bin costs more than the transform itself, and the simulator calls this on
+records of the same length thousands of times (timings: ``benchmarks/``).
 """
 
 from __future__ import annotations
@@ -421,22 +417,3 @@ def weighted_rms_third_octave(
     centres, band_rms = third_octave_band_rms(acc_m_s2, fs_hz, f_low_hz, f_high_hz)
     factors = wh_weighting(centres)
     return float(math.sqrt(np.sum((factors * band_rms) ** 2)))
-
-
-def _benchmark(fs_hz: float = 200_000.0, duration_s: float = 0.5, repeats: int = 50) -> None:
-    import time
-
-    acc = np.random.default_rng(0).standard_normal(int(fs_hz * duration_s))
-    cases = {
-        "fft": lambda: weighted_rms(acc, fs_hz, method="fft"),
-        "filter": lambda: weighted_rms(acc, fs_hz, method="filter"),
-        "filter, no warm-up": lambda: apply_wh_filter(acc, fs_hz),
-        "third-octave": lambda: weighted_rms_third_octave(acc, fs_hz),
-    }
-    for name, call in cases.items():
-        call()
-        start = time.perf_counter()
-        for _ in range(repeats):
-            call()
-        elapsed_ms = (time.perf_counter() - start) / repeats * 1e3
-        print(f"{name:>20s}: {elapsed_ms:6.2f} ms per call ({acc.size} samples)")

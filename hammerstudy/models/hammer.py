@@ -25,8 +25,6 @@ __all__ = [
     "orifice_area_m2",
     "static_equilibrium",
     "spring_force_n",
-    "bushing_position_m",
-    "piston_position_m",
 ]
 
 
@@ -116,6 +114,11 @@ class ToolParameters:
                 f"tool.orifice_count = {self.orifice_count} is out of range: must be >= 1"
             )
         _check("tool.heat_capacity_ratio", self.heat_capacity_ratio, 1.0, 5.0 / 3.0 + 1e-12)
+        if self.min_speed_bpm > self.max_speed_bpm:
+            raise ValueError(
+                f"tool.min_speed_bpm = {self.min_speed_bpm:g} must not exceed "
+                f"tool.max_speed_bpm = {self.max_speed_bpm:g}"
+            )
         if not self.allow_speed_outside_range and not (
             self.min_speed_bpm <= self.speed_bpm <= self.max_speed_bpm
         ):
@@ -175,19 +178,6 @@ def orifice_area_m2(tool: ToolParameters) -> float:
     return tool.orifice_count * math.pi * tool.orifice_diameter_m**2 / 4.0
 
 
-def piston_position_m(tool: ToolParameters, crank_angle_rad: float) -> float:
-    """Piston position relative to the crank centre ``z_PC`` [m], Wang (2014) Eq. 3.1."""
-    s = math.sin(crank_angle_rad)
-    return math.sqrt(tool.rod_length_m**2 - (tool.crank_radius_m * s) ** 2) - (
-        tool.crank_radius_m * math.cos(crank_angle_rad)
-    )
-
-
-def bushing_position_m(tool: ToolParameters, bolt_position_m: float) -> float:
-    """Lower end of the control bushing relative to the body ``z_CBC`` [m], Eq. 3.3."""
-    return min(bolt_position_m - tool.upper_disk_length_m, tool.max_bushing_position_m)
-
-
 def spring_force_n(tool: ToolParameters, bolt_position_m: float) -> float:
     """Control-spring force on the bolt ``F_S`` [N], Eq. 3.21 (0 once the bushing seats)."""
     z_cbc = bolt_position_m - tool.upper_disk_length_m
@@ -228,6 +218,16 @@ def static_equilibrium(
     plastic = cutting / workpiece.plastic_stiffness_n_per_m
     tip_indent = plastic + cutting / workpiece.elastic_stiffness_n_per_m
     body_load = tool.mass_body_kg * g + push_n  # carried by F_CB + F_S
+    if body_load < tool.spring_preload_n:
+        # F_S jumps from (F_S)min to 0 where the bushing seats (Eq. 3.21): below the
+        # preload no bolt position balances the body, and no static start exists
+        raise ValueError(
+            f"hav.push_n = {push_n:g} N is too small for a static start: the body weight "
+            f"plus the push ({body_load:.1f} N) must reach the control-spring preload "
+            f"tool.spring_preload_n = {tool.spring_preload_n:g} N (Eq. 3.21), i.e. "
+            f"push >= {tool.spring_preload_n - tool.mass_body_kg * g:.1f} N; "
+            "or start from sim.initial_state=continuation"
+        )
 
     def residual(z_bc: float) -> float:
         f_cb = tool.bolt_body_stiffness_n_per_m * max(tool.min_bolt_body_gap_m - z_bc, 0.0)

@@ -378,10 +378,10 @@ def run(
         settings,
     )
     stats_dict = {
-        "accepted_steps": stats[STAT.ACCEPTED],
-        "rejected_steps": stats[STAT.REJECTED],
-        "rhs_calls": stats[STAT.RHS_CALLS],
-        "event_retries": stats[STAT.EVENT_RETRIES],
+        "accepted_steps": float(stats[STAT.ACCEPTED]),
+        "rejected_steps": float(stats[STAT.REJECTED]),
+        "rhs_calls": float(stats[STAT.RHS_CALLS]),
+        "event_retries": float(stats[STAT.EVENT_RETRIES]),
     }
     return SimulationResult(
         metrics=metrics,
@@ -417,6 +417,10 @@ def _reduce(
     and touches it again within a millisecond (seen in every working cycle), which
     is one impact in the sense of the thesis (§4.3). Contacts closer than a tenth of
     a revolution to the previous one belong to the same blow; both counts are kept.
+
+    Peaks come from ``peaks``, the extremes the integrator saw at every accepted step
+    end and every sample in the window: the bit's upward peak sits in the microseconds
+    before the bolt-bit release, which the sampling grid alone catches only by chance.
     """
     fs = 1.0 / dt
     y = out_y[window]
@@ -433,8 +437,8 @@ def _reduce(
     m["blow_frequency_hz"] = blows / (n_measured * rev)
     m["cycle_frequency_hz"] = _fundamental_hz(bit_acc, fs)
     m["striker_bolt_impacts_per_rev"] = blows / n_measured
-    m["striker_bolt_contacts_per_rev"] = stats[STAT.STRIKER_BOLT_ONSETS] / n_measured
-    m["bolt_body_impacts_per_rev"] = stats[STAT.BOLT_BODY_ONSETS] / n_measured
+    m["striker_bolt_contacts_per_rev"] = float(stats[STAT.STRIKER_BOLT_ONSETS]) / n_measured
+    m["bolt_body_impacts_per_rev"] = float(stats[STAT.BOLT_BODY_ONSETS]) / n_measured
     m["bit_acc_peak_down_m_s2"] = max(0.0, float(peaks[PEAK.BIT_ACC_MAX]))
     m["bit_acc_peak_up_m_s2"] = max(0.0, -float(peaks[PEAK.BIT_ACC_MIN]))
     m["bit_acc_rms_m_s2"] = rms(bit_acc)

@@ -24,6 +24,7 @@ __all__ = [
     "thesis_rows",
     "case_overrides",
     "Chapter4Spec",
+    "nominal_thesis_values",
     "compare",
     "write_chapter4_report",
 ]
@@ -120,8 +121,30 @@ def _nominal_case(table: str, spec: Chapter4Spec) -> str | None:
     return spec.tables.get(table, {}).get("nominal")
 
 
+#: Where the thesis gives the nominal case (1830 bpm, 6-DOF hand at 30/75 N, bare,
+#: energy dissipator), table -> case name; MODEL.md §3.
+NOMINAL_ROWS = {
+    "4.3": "adewusi_6dof_p75",
+    "4.4": "adewusi_6dof_p75",
+    "4.5": "adewusi_6dof_p75",
+    "4.6": "orifice_diameter_factor=1.00",
+    "4.12": "push_n=75",
+    "4.2-text": "lab",
+}
+
+
+def nominal_thesis_values() -> dict[str, float]:
+    """The thesis's values of the nominal case (MODEL.md §3), by our metric name."""
+    values = {}
+    for row in thesis_rows(tuple(NOMINAL_ROWS)):
+        if NOMINAL_ROWS[row.table] == row.case:
+            values.setdefault(_metric_name(row.quantity), row.value)
+    return values
+
+
 def _metric_name(quantity: str) -> str:
-    units = {"p_uc_max": "_pa", "p_uc_min": "_pa", "cutting_force_peak": "_n"}
+    units = {"p_uc_max": "_pa", "p_uc_min": "_pa", "cutting_force_peak": "_n",
+             "blow_frequency": "_hz"}
     return quantity + units.get(quantity, "_m_s2")
 
 
