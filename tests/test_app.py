@@ -93,17 +93,8 @@ def test_multirun_collects_every_job_also_a_failed_one(tmp_path):
 
 
 @pytest.fixture(scope="module")
-def small_design(tmp_path_factory):
-    path = tmp_path_factory.mktemp("studies") / "two_factors.yaml"
-    path.write_text(
-        "description: two factors\n"
-        "outputs: [handle_acc_hw_rms_m_s2, cutting_force_peak_n]\n"
-        "overrides: [sim.duration_s=0.5, sim.measure_s=0.2]\n"
-        "factors:\n"
-        "  tool.orifice_diameter_m: {relative: [0.9, 1.1]}\n"
-        "  tool.mass_striker_kg: [0.19, 0.21]\n"
-    )
-    return path
+def small_design(short_design):
+    return short_design
 
 
 def _sobol(design: Path, store: Path, *extra: str) -> pd.DataFrame:

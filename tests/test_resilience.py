@@ -22,17 +22,8 @@ METRICS = ["handle_acc_hw_rms_m_s2", "cutting_force_peak_n", "p_uc_max_pa", "bit
 
 
 @pytest.fixture(scope="module")
-def design(tmp_path_factory):
-    path = tmp_path_factory.mktemp("studies") / "resilience.yaml"
-    path.write_text(
-        "description: two factors, short runs\n"
-        "outputs: [handle_acc_hw_rms_m_s2, cutting_force_peak_n]\n"
-        "overrides: [sim.duration_s=0.5, sim.measure_s=0.2]\n"
-        "factors:\n"
-        "  tool.orifice_diameter_m: {relative: [0.9, 1.1]}\n"
-        "  tool.mass_striker_kg: [0.19, 0.21]\n"
-    )
-    return path
+def design(short_design):
+    return short_design
 
 
 def _command(design: Path, store: Path, *extra: str) -> list[str]:
