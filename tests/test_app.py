@@ -13,7 +13,7 @@ import pandas as pd
 import pytest
 
 from hammerstudy.app.build import build_case
-from hammerstudy.app.build_hand_arm import available_options
+from hammerstudy.app.compose import available_options
 from hammerstudy.app.compose import compose
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -43,7 +43,7 @@ def test_every_hand_and_glove_option_composes(hav, glove):
         return
     case = build_case(compose(overrides))
     assert case.hand.push_n > 0
-    assert case.config["hav"]["kind"] in ("rigid", "one_dof", "serial_chain", "bent_arm")
+    assert case.model_config()["hav"]["kind"] in ("rigid", "one_dof", "serial_chain", "bent_arm")
 
 
 @pytest.mark.parametrize(

@@ -162,16 +162,19 @@ def test_dask_address_needs_dask_backend():
 
 def test_model_design_on_dask_matches_loky():
     _distributed()
-    from hammerstudy.app.studies import evaluate_row
+    from hammerstudy.app.build import default_case
+    from hammerstudy.study.execute import evaluate_row
 
     factors = [
         Factor("tool.orifice_diameter_m", 0.0036, 0.0044),
         Factor("tool.mass_striker_kg", 0.19, 0.21),
     ]
     _, _, rows = sobol_design(factors, 2, seed=7, calc_second_order=False)
+    base = ("sim.duration_s=0.5", "sim.measure_s=0.2")
     evaluate = functools.partial(
         evaluate_row,
-        base_overrides=("sim.duration_s=0.5", "sim.measure_s=0.2"),
+        base_case=default_case(list(base)),
+        base_overrides=base,
         study_id="exec-test",
         group_choices={},
     )
@@ -206,7 +209,7 @@ def _sweep(sweep_dir: Path, *launcher: str) -> pd.DataFrame:
 
 def test_submitit_local_sweep_matches_basic_launcher(tmp_path):
     pytest.importorskip("hydra_plugins.hydra_submitit_launcher", reason="needs the 'slurm' extra")
-    from hammerstudy.app.studies import KNOWN_METRICS
+    from hammerstudy.sim.catalogue import METRICS as KNOWN_METRICS
 
     submitit = _sweep(
         tmp_path / "submitit",

@@ -1,7 +1,7 @@
 """Linear hand-arm models (Wang (2014) Chapter 2) against the thesis and independent methods.
 
 Tolerances: Table 2.3 within 1 % (the thesis prints 4 significant figures and its
-J_ua is uncertain, see MODEL.md); Table 2.6 and section 2.6 within 0.5 %; an
+J_ua is uncertain, see docs/model.md); Table 2.6 and section 2.6 within 0.5 %; an
 independent solution of the same linear equations to 1e-9 relative.
 """
 
@@ -17,12 +17,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from hammerstudy.app import schema
-from hammerstudy.app.build_hand_arm import (
-    available_options,
-    glove_parameters,
-    hand_arm_from_overrides,
-)
+from hammerstudy.app.build import hand_arm_model
+from hammerstudy.app.compose import available_options
 from hammerstudy.models.hand_arm import (
     BentArmParameters,
     GloveParameters,
@@ -41,8 +37,8 @@ FREQUENCIES_HZ = np.geomspace(2.5, 1000.0, 60)
 @pytest.fixture(scope="module")
 def models():
     """Every hav option bare, and the bent-arm ones gloved: {(hav, glove): model}."""
-    out = {(name, "none"): hand_arm_from_overrides(name, "none") for name in HAV}
-    out |= {(name, GLOVE): hand_arm_from_overrides(name, GLOVE) for name in BENT_ARM}
+    out = {(name, "none"): hand_arm_model(name) for name in HAV}
+    out |= {(name, GLOVE): hand_arm_model(name, GLOVE) for name in BENT_ARM}
     return out
 
 
@@ -103,7 +99,7 @@ def test_section_2_6_segment_deflections(models, thesis):
 
 
 def test_one_dof_natural_frequency_and_static_closed_form(models):
-    """MODEL.md: sqrt(k1/m1)/(2 pi) ~ 30.0 Hz; static deflection F/k1 = 13.70 mm at 50 N."""
+    """Table 2.4: sqrt(k1/m1)/(2 pi) ~ 30.0 Hz; static deflection F/k1 = 13.70 mm at 50 N (Table 2.6)."""
     model = models[("reynolds_soedel_1dof", "none")]
     assert model.natural_frequencies_hz() == pytest.approx([np.sqrt(3.65e3 / 0.103) / 2 / np.pi])
     assert model.natural_frequencies_hz()[0] == pytest.approx(30.0, rel=0.002)
@@ -135,8 +131,8 @@ def test_rigid_hand_has_no_dynamics(models):
 
 def test_upper_arm_inertia_as_printed_is_selectable():
     """J_ua = 0.061 (as Table 2.2 prints it) moves the upper-arm rotation mode far
-    from Table 2.3's 71.33 Hz, which is why 0.0061 is the default (MODEL.md erratum)."""
-    model = hand_arm_from_overrides(
+    from Table 2.3's 71.33 Hz, which is why 0.0061 is the default (docs/model.md, the J_ua erratum)."""
+    model = hand_arm_model(
         "adewusi_6dof_p50", "none", ["hav.upper_arm_inertia_kg_m2=0.061"]
     )
     index = model.coordinate_names.index("theta_ua")
@@ -276,20 +272,15 @@ def _direct_bent_arm(p: BentArmParameters, glove: GloveParameters | None, f_hz):
 
 
 def _bent_arm_parameters(name: str) -> BentArmParameters:
-    from omegaconf import OmegaConf
+    from hammerstudy.app.build import default_case
 
-    from hammerstudy.app.build_hand_arm import hand_arm_parameters
-    from hammerstudy.app.compose import compose
-
-    return hand_arm_parameters(OmegaConf.to_object(compose([f"hav={name}"]).hav))
+    return default_case([f"hav={name}"]).hand_arm
 
 
 def _glove_parameters() -> GloveParameters:
-    from omegaconf import OmegaConf
+    from hammerstudy.app.build import default_case
 
-    from hammerstudy.app.compose import compose
-
-    return glove_parameters(OmegaConf.to_object(compose([f"glove={GLOVE}"]).glove))
+    return default_case([f"glove={GLOVE}"]).glove
 
 
 @pytest.mark.parametrize("name", BENT_ARM)
@@ -432,20 +423,6 @@ def test_energy_vectorises_over_frequency_and_amplitude(models):
 
 
 # --------------------------------------------------------------------------- configuration
-def test_parameter_fields_match_schemas():
-    """The lead's converter does ``Parameters(**fields)``: names must be the schema's."""
-    pairs = [
-        (schema.RigidHandSchema, RigidParameters),
-        (schema.OneDofSchema, OneDofParameters),
-        (schema.SerialChainSchema, SerialChainParameters),
-        (schema.BentArmSchema, BentArmParameters),
-        (schema.GloveSchema, GloveParameters),
-    ]
-    for schema_class, parameter_class in pairs:
-        schema_names = {f.name for f in dataclasses.fields(schema_class)} - {"kind", "source"}
-        assert schema_names == {f.name for f in dataclasses.fields(parameter_class)}
-
-
 def test_every_option_is_listed():
     assert set(available_options("hav")) == set(HAV)
     assert set(available_options("glove")) == {"none", GLOVE}
@@ -461,14 +438,14 @@ def test_hand_forces_of_the_options(models):
 # --------------------------------------------------------------------------- bad input
 def test_unknown_model_name_lists_options():
     with pytest.raises(ValueError, match="unknown hav option 'adewusi_9dof'") as info:
-        hand_arm_from_overrides("adewusi_9dof")
+        hand_arm_model("adewusi_9dof")
     for name in HAV:
         assert name in str(info.value)
 
 
 def test_unknown_glove_name_lists_options():
     with pytest.raises(ValueError, match=f"unknown glove option 'mitten'.*{GLOVE}"):
-        hand_arm_from_overrides("adewusi_6dof_p50", "mitten")
+        hand_arm_model("adewusi_6dof_p50", "mitten")
 
 
 def test_negative_mass_names_field_and_range():
@@ -484,12 +461,12 @@ def test_negative_mass_names_field_and_range():
     ):
         dataclasses.replace(nominal, elbow_damping_ns_per_m=-2)
     with pytest.raises(ValueError, match=r"push_n = 400 is out of range"):
-        RigidParameters(push_n=400)
+        RigidParameters(push_n=400, grip_n=0.0)
 
 
 def test_negative_mass_in_config_is_rejected():
     with pytest.raises(ValueError, match=r"hav\.finger_mass_kg = -1.0 is out of range: must be >"):
-        hand_arm_from_overrides("adewusi_6dof_p50", "none", ["hav.finger_mass_kg=-1"])
+        hand_arm_model("adewusi_6dof_p50", None, ["hav.finger_mass_kg=-1"])
 
 
 def test_serial_chain_lengths_must_match():
@@ -502,7 +479,7 @@ def test_glove_only_with_bent_arm(models):
     with pytest.raises(ValueError, match="only be combined with the bent-arm model"):
         build_hand_arm(OneDofParameters(75.0, 0.0, 0.103, 3.65e3, 39.5), glove)
     with pytest.raises(ValueError, match="only be combined with the bent-arm model"):
-        hand_arm_from_overrides("iso10068_4dof", GLOVE)
+        hand_arm_model("iso10068_4dof", GLOVE)
     with pytest.raises(TypeError, match="params must be one of"):
         build_hand_arm({"mass_kg": 1.0})
 

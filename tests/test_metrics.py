@@ -79,7 +79,7 @@ def test_wh_at_exact_band_centres_matches_table_a2_to_its_rounding():
 
 
 def test_wh_peak_value_and_frequency():
-    """MODEL.md §4: peak ≈ 0.964 near 11.4 Hz (tolerance 0.0005, 0.1 Hz)."""
+    """The ISO 5349-1 Annex A formula peaks at ≈ 0.964 near 11.4 Hz (tolerance 0.0005, 0.1 Hz)."""
     frequencies = np.linspace(5.0, 30.0, 250_001)
     magnitude = wh_weighting(frequencies)
     peak = int(np.argmax(magnitude))
@@ -102,7 +102,7 @@ def test_digital_filter_magnitude_matches_analog_at_band_centres(fs_hz, toleranc
 
 
 def test_plain_bilinear_would_fail_where_ours_passes():
-    """MODEL.md §4: bilinear without prewarping is ~10 % off at 1250 Hz, 10 kHz."""
+    """The bilinear transform without prewarping is ~10 % off at 1250 Hz sampled at 10 kHz."""
     w1, w2, w4 = (2 * np.pi * f for f in (10**0.8, 10**3.1, 100 / (2 * np.pi)))
     analog_num = np.polymul(np.polymul([1, 0, 0], [w2**2]), [w4, w4**2])
     analog_den = np.polymul(

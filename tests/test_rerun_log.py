@@ -9,8 +9,8 @@ rr = pytest.importorskip("rerun")
 from rerun.chunk import RrdReader  # noqa: E402
 
 import hammerstudy  # noqa: E402
-from hammerstudy.study import rerun_log  # noqa: E402
-from hammerstudy.study.rerun_log import ENTITY_MAP, PISTON_ENTITY, TIMELINE, log_series  # noqa: E402
+from hammerstudy.report import rerun_log  # noqa: E402
+from hammerstudy.report.rerun_log import ENTITY_MAP, PISTON_ENTITY, TIMELINE, log_series  # noqa: E402
 
 EXPECTED = {
     "/accelerations/body", "/accelerations/striker", "/accelerations/bolt", "/accelerations/bit",

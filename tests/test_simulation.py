@@ -1,6 +1,6 @@
 """The coupled hand-tool-workpiece simulation against the thesis and independent checks.
 
-Thesis values: Wang (2014), MODEL.md §3 (nominal: 1830 bpm, 6-DOF bent arm at 30 N
+Thesis values: Wang (2014) Tables 4.3-4.6, 4.12 (nominal: 1830 bpm, 6-DOF bent arm at 30 N
 grip / 75 N push, bare hand, steel-ball energy dissipator) and Table 4.13.
 """
 
@@ -17,14 +17,14 @@ from hammerstudy.app.build import build_case
 from hammerstudy.app.compose import compose
 from hammerstudy.kernel.hammer import S
 from hammerstudy.models.contact import contact_response
-from hammerstudy.study.simulate import (
+from hammerstudy.sim.run import (
     InitialState,
     SimulationError,
     run,
     static_initial_state,
 )
 
-#: Nominal case, MODEL.md §3: (metric, thesis value, relative tolerance)
+#: Nominal case (docs/model.md, "What the thesis reports"): (metric, thesis value, tolerance)
 NOMINAL = [
     ("p_uc_max_pa", 483007.0, 0.05),  # Table 4.6
     ("p_uc_min_pa", 82049.0, 0.05),  # Table 4.6
@@ -289,7 +289,7 @@ REGIME_CASE = (
 
 
 def test_case_seals_from_rest_but_works_under_continuation():
-    """MODEL.md §2 'Regimes and history': from rest the chamber seals around trapped
+    """docs/model.md, "Regimes and history": from rest the chamber seals around trapped
     air (weak blows: P_UC max 250-370 kPa, handle 8-11 m/s²); continuing from the
     settled nominal cycle reaches the working cycle."""
     from_rest = _cached(REGIME_CASE)
@@ -317,7 +317,7 @@ def test_every_hand_arm_option_couples(nominal):
         ("adewusi_6dof_p50", "dong_air_bladder"),
     ]:
         # the rigid hand's cycle is slow to settle (a strong period-4 modulation)
-        duration = "4.0" if hav == "none" else "2.0"
+        duration = "6.0" if hav == "none" else "2.0"
         result = hs.simulate([f"hav={hav}", f"glove={glove}", f"sim.duration_s={duration}"])
         assert result.regime.startswith("working"), (hav, result.regime)
         assert math.isfinite(result.metrics["handle_acc_hw_rms_m_s2"])

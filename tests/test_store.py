@@ -333,7 +333,7 @@ def test_duckdb_reads_the_store(tmp_path):
 
 def test_real_simulation_round_trip(tmp_path):
     import hammerstudy
-    from hammerstudy.app.build import config_hash
+    from hammerstudy.sim.case import config_hash
 
     res = hammerstudy.simulate(["sim.duration_s=0.5", "sim.measure_s=0.2"])
     assert run_id(res.info["config"]) == config_hash(res.info["config"]) == res.info["config_hash"]

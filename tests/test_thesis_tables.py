@@ -100,7 +100,7 @@ def test_known_disagreements_are_reported_not_hidden(table):
     known = [r for r in table if r["known_disagreement"]]
     assert {r["table"] for r in known} >= {"4.9", "4.10", "4.12", "4.13"}
     at_1300 = {r["quantity"]: r for r in known if r["case"] == "speed_bpm=1300"}
-    # MODEL.md: at 1300 bpm the blows stay about twice as strong (≈ 3100 N vs 1523 N)
+    # docs/model.md: at 1300 bpm the blows stay about twice as strong (≈ 3100 N vs 1523 N)
     assert at_1300["cutting_force_peak"]["ours"] == pytest.approx(3100.0, rel=0.05)
     reversed_rows = [r for r in known if r["direction_agrees"] is False]
     assert len(reversed_rows) >= 10

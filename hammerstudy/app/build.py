@@ -1,158 +1,147 @@
-"""From a composed configuration to model dataclasses, and ``simulate``.
+"""From a composed configuration to a :class:`~hammerstudy.sim.case.Case`, and the
+Python entry points ``simulate`` and ``hand_arm_model``.
 
-The boundary between Hydra and the model: :func:`build_case` validates every ranged
-field (:func:`hammerstudy.app.schema.validate`) and hands on frozen dataclasses;
-nothing below this module sees OmegaConf.
+The boundary between Hydra and the model: :func:`build_case` turns each composed
+group into its parameter dataclass (whose declarations check every value and name
+the key) and hands on a frozen :class:`Case`; nothing below this module sees
+OmegaConf.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import hashlib
-import os
-import tempfile
-from collections.abc import Sequence
-from dataclasses import dataclass
+from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
-import numpy as np
 from hydra.errors import ConfigCompositionException
 from omegaconf import DictConfig, OmegaConf
 
+from ..metrics.exposure import ExposureSettings
 from ..models.hammer import ToolParameters, WorkpieceParameters
-from ..models.hand_arm import HandArmModel, build_hand_arm
-from ..study.simulate import (
-    InitialState,
-    SimulationResult,
-    SimulationSettings,
-    run,
-)
-from ..study.store import run_id
-from .build_hand_arm import _check_option, glove_parameters, hand_arm_parameters
-from .compose import CONF_DIR, compose
-from .schema import ConfigSchema, validate, validate_top_level
+from ..models.hand_arm import HAND_ARM_KINDS, GloveParameters, HandArmModel
+from ..sim.case import Case
+from ..sim.run import SimulationResult, set_cache_dir, simulate_case
+from ..sim.settings import SimulationSettings
+from ..study.settings import StudySettings
+from .compose import available_options, compose
+from .schema import ConfigSchema, check_run_options, plain_values
 
-__all__ = ["Case", "build_case", "run_case", "simulate", "config_hash", "continuation_state"]
+__all__ = [
+    "build_case",
+    "build_study_settings",
+    "check_group_choices",
+    "simulate",
+    "default_case",
+    "hand_arm_model",
+    "case_from_overrides",
+    "compose_checked",
+    "reference_overrides",
+    "CACHE_DIR",
+]
 
-#: Override prefixes that a continuation's nominal run keeps (hand, glove, solver);
-#: tool and workpiece changes are what the continuation moves away from.
-_NOMINAL_KEEPS = ("hav", "glove", "solver", "sim.")
+#: Where a continuation's settled nominal cycle is cached: under the working directory.
+CACHE_DIR = Path("outputs") / ".cache"
 
-
-@dataclass(frozen=True)
-class Case:
-    """Everything one run needs, as plain dataclasses, plus its resolved config."""
-
-    tool: ToolParameters
-    workpiece: WorkpieceParameters
-    hand: HandArmModel
-    settings: SimulationSettings
-    config: dict
-    config_hash: str
+#: The config groups whose option a user chooses (``hav=iso10068_4dof``).
+CHOICE_GROUPS = ("tool", "hav", "glove", "workpiece", "solver", "study")
 
 
-def _plain(schema_object, prefix: str) -> dict:
-    validate(schema_object, prefix)
-    values = dataclasses.asdict(schema_object)
-    values.pop("source", None)
-    return values
+def _build(prefix: str, cls: type, schema_object: Any):
+    """``cls(**values)`` of a composed group; errors name the field with its group."""
+    values = plain_values(schema_object)
+    if "kind" in {f.name for f in dataclasses.fields(cls)}:
+        values["kind"] = schema_object.kind
+    try:
+        return cls(**values)
+    except ValueError as error:
+        text = str(error)
+        raise ValueError(text if text.startswith(f"{prefix}.") else f"{prefix}.{text}") \
+            from None
+    except TypeError as error:  # a field the schema has and the class lacks (or v.v.)
+        raise ValueError(f"{prefix}: {error}") from None
 
 
-def config_hash(config: dict) -> str:
-    """The run id of a resolved config (:func:`hammerstudy.study.store.run_id`)."""
-    return run_id(config)
+def _hand_arm(hav_object: Any):
+    kind = hav_object.kind
+    if kind not in HAND_ARM_KINDS:
+        raise ValueError(f"hav.kind = {kind!r} is not allowed: must be one of "
+                         f"{', '.join(map(repr, HAND_ARM_KINDS))}")
+    return _build("hav", HAND_ARM_KINDS[kind], hav_object)
 
 
-def build_case(cfg: DictConfig) -> Case:
-    """Convert a composed configuration into a validated :class:`Case`."""
+def _glove(glove_object: Any) -> GloveParameters | None:
+    if glove_object.kind == "none":
+        return None
+    if glove_object.kind != "two_point":
+        raise ValueError(f"glove.kind = {glove_object.kind!r} is not allowed: must be "
+                         "'none' or 'two_point'")
+    return _build("glove", GloveParameters, glove_object)
+
+
+def _check_top_level(cfg: DictConfig) -> None:
     allowed = {f.name for f in dataclasses.fields(ConfigSchema)}
     unknown = sorted(set(cfg.keys()) - allowed)
     if unknown:
         raise ValueError(f"unknown configuration key {unknown[0]!r}: the top-level keys are "
                          f"{', '.join(sorted(allowed))}")
+
+
+def build_study_settings(cfg: DictConfig) -> StudySettings:
+    """The validated ``study.*`` settings of a composed configuration."""
+    return _build("study", StudySettings, OmegaConf.to_object(cfg.study))
+
+
+def build_case(
+    cfg: DictConfig,
+    *,
+    reference_cfg: DictConfig | None = None,
+    labels: Mapping[str, str] | None = None,
+) -> Case:
+    """Convert a composed configuration into a validated :class:`Case`.
+
+    ``reference_cfg`` is the configuration of the case a ``continuation`` start begins
+    from (the nominal tool and workpiece): its tool and workpiece are taken, with this
+    case's hand, glove, settings and exposure. Without it, the package defaults are.
+    """
+    _check_top_level(cfg)
     obj = OmegaConf.to_object(cfg)
-    validate_top_level(obj)
-    tool = ToolParameters(**_plain(obj.tool, "tool"))
-    workpiece = WorkpieceParameters(**_plain(obj.workpiece, "workpiece"))
-    settings = SimulationSettings(**_plain(obj.sim, "sim"))
-    hav, glove = hand_arm_parameters(obj.hav), glove_parameters(obj.glove)
-    if glove is not None and obj.hav.kind != "bent_arm":
-        raise ValueError(
-            f"glove: a glove needs the bent-arm hand (its two driving points), but hav is a "
-            f"{obj.hav.kind} model; use hav=adewusi_6dof_p50 or adewusi_6dof_p75, or glove=none"
-        )
-    try:
-        hand = build_hand_arm(hav, glove)
-    except ValueError as error:
-        text = str(error)
-        raise ValueError(text if text.startswith(("hav.", "glove.")) else f"hav.{text}") from None
-    config = OmegaConf.to_container(cfg, resolve=True)
-    return Case(tool, workpiece, hand, settings, config, config_hash(config))
+    check_run_options(obj)
+    _build("study", StudySettings, obj.study)
+    case = Case(
+        tool=_build("tool", ToolParameters, obj.tool),
+        workpiece=_build("workpiece", WorkpieceParameters, obj.workpiece),
+        hand_arm=_hand_arm(obj.hav),
+        glove=_glove(obj.glove),
+        settings=_build("sim", SimulationSettings, obj.sim),
+        exposure=_build("exposure", ExposureSettings, obj.exposure),
+        labels=dict(labels or {}),
+    )
+    case.hand  # noqa: B018 - assemble now, so that a bad hand fails before any run
+    reference = OmegaConf.to_object(reference_cfg if reference_cfg is not None
+                                    else compose([]))
+    nominal = dataclasses.replace(
+        case,
+        tool=_build("tool", ToolParameters, reference.tool),
+        workpiece=_build("workpiece", WorkpieceParameters, reference.workpiece),
+        reference=None,
+    )
+    return dataclasses.replace(case, reference=nominal)
 
 
-def _check_group_overrides(overrides: Sequence[str]) -> None:
-    """Name the unknown option and list the known ones (Hydra's own message is long)."""
+def check_group_choices(overrides: Sequence[str]) -> None:
+    """Name an unknown group option and list the known ones (Hydra's message is long)."""
     for item in overrides:
         key, _, value = item.partition("=")
         key = key.lstrip("+~")
-        if key in ("hav", "glove", "tool", "workpiece", "solver", "study") and value:
-            _check_option(key, value)
+        if key in CHOICE_GROUPS and value and "," not in value and "(" not in value:
+            options = available_options(key)
+            if value not in options:
+                raise ValueError(f"unknown {key} option {value!r}: available options are "
+                                 f"{', '.join(options)}")
 
 
-def _cache_dir() -> Path:
-    return CONF_DIR.parent / "outputs" / ".cache" / "continuation"
-
-
-_MEMORY: dict[str, InitialState] = {}
-
-
-def _kernel_stamp() -> str:
-    """A digest of the kernel's and the model's source: a cached settled state is only
-    reused by the code that computed it."""
-    from ..kernel import hammer as kernel
-    from ..models import hammer as model
-
-    text = Path(kernel.__file__).read_bytes() + Path(model.__file__).read_bytes()
-    return hashlib.sha256(text).hexdigest()[:8]
-
-
-def continuation_state(overrides: Sequence[str] = ()) -> InitialState:
-    """The settled nominal cycle to continue from: the final state of a static-start
-    run with the default tool and workpiece and the given hand, glove and solver
-    overrides. Computed once per configuration, kept in memory and on disk
-    (``outputs/.cache/continuation``)."""
-    keep = [o for o in overrides if o.lstrip("+~").startswith(_NOMINAL_KEEPS)]
-    keep = [o for o in keep if not o.lstrip("+~").startswith("sim.initial_state")]
-    cfg = compose([*keep, "sim.initial_state=static"])
-    case = build_case(cfg)
-    key = case.config_hash
-    if key in _MEMORY:
-        return _MEMORY[key]
-    path = _cache_dir() / f"{key}-{_kernel_stamp()}.npz"
-    if path.is_file():
-        with np.load(path) as data:
-            state = InitialState(data["state"].copy(), float(data["phase"]),
-                                 float(data["reference"]), "continuation")
-    else:
-        result = run(case.tool, case.workpiece, case.hand, case.settings)
-        state = InitialState(
-            result.final_state.copy(),
-            result.final_crank_phase_rad,
-            result.initial_state.handle_reference_m,
-            "continuation",
-        )
-        path.parent.mkdir(parents=True, exist_ok=True)
-        # a unique temporary name: parallel workers may write the same entry at once
-        handle, tmp = tempfile.mkstemp(dir=path.parent, suffix=".npz.tmp")
-        with os.fdopen(handle, "wb") as stream:
-            np.savez(stream, state=state.state, phase=state.crank_phase_rad,
-                     reference=state.handle_reference_m)
-        os.replace(tmp, path)
-    _MEMORY[key] = state
-    return state
-
-
-def _compose_checked(overrides: Sequence[str]) -> DictConfig:
+def compose_checked(overrides: Sequence[str]) -> DictConfig:
     """Compose, turning OmegaConf's and Hydra's multi-line errors into one-line
     ValueErrors that name the key."""
     from omegaconf.errors import OmegaConfBaseException
@@ -165,25 +154,115 @@ def _compose_checked(overrides: Sequence[str]) -> DictConfig:
         raise ValueError(one_line(error)) from error
 
 
-def simulate(overrides: Sequence[str] = ()) -> SimulationResult:
-    """Run the model on ``conf/config.yaml`` with Hydra override strings.
+def reference_overrides(overrides: Sequence[str]) -> list[str]:
+    """The group choices of the tool and the workpiece: a continuation starts from
+    those options' own values."""
+    keep = []
+    for item in overrides:
+        key = item.partition("=")[0].lstrip("+~")
+        if key in ("tool", "workpiece"):
+            keep.append(item)
+    return keep
 
-    >>> res = simulate(["tool.speed_bpm=2600", "hav=iso10068_4dof"])  # doctest: +SKIP
-    >>> res.metrics["handle_acc_hw_rms_m_s2"], res.regime              # doctest: +SKIP
+
+def _split_mapping(values: Mapping[str, Any]) -> tuple[list[str], dict[str, Any]]:
+    """Group choices (``{"hav": "iso10068_4dof"}``) become overrides; dotted keys are
+    parameter values, applied to the built case."""
+    choices, parameters = [], {}
+    for key, value in values.items():
+        if not isinstance(key, str):
+            raise TypeError(f"simulate(): mapping key {key!r} is not a string: write "
+                            "{'tool.speed_bpm': 2600} or {'hav': 'iso10068_4dof'}")
+        if "." in key:
+            parameters[key] = value
+        elif key in CHOICE_GROUPS:
+            if not isinstance(value, str):
+                raise TypeError(f"simulate(): {key} = {value!r} must be an option name (a "
+                                f"string), e.g. one of {', '.join(available_options(key))}")
+            choices.append(f"{key}={value}")
+        else:
+            raise ValueError(f"simulate(): {key!r} is neither a config group "
+                             f"({', '.join(CHOICE_GROUPS)}) nor a dotted parameter key")
+    return choices, parameters
+
+
+def case_from_overrides(
+    overrides: Sequence[str] | Mapping[str, Any] = (),
+) -> tuple[Case, list[str]]:
+    """The :class:`Case` of override strings or a ``{key: value}`` mapping, and the
+    override strings it stands for."""
+    if isinstance(overrides, str | bytes):
+        raise TypeError(
+            f"simulate() takes a list of override strings or a mapping {{key: value}}, not "
+            f"a {type(overrides).__name__}: write simulate([{overrides!r}])"
+        )
+    if isinstance(overrides, Mapping):
+        choices, parameters = _split_mapping(overrides)
+    elif isinstance(overrides, Sequence):
+        for i, item in enumerate(overrides):
+            if not isinstance(item, str):
+                raise TypeError(
+                    f"simulate(): overrides[{i}] = {item!r} is not a string: write "
+                    "'key=value', e.g. 'tool.speed_bpm=2600', or pass a mapping "
+                    "{'tool.speed_bpm': 2600}"
+                )
+        choices, parameters = list(overrides), {}
+    else:
+        raise TypeError(
+            "simulate() takes a list of override strings or a mapping {key: value}, not "
+            f"{type(overrides).__name__}"
+        )
+    check_group_choices(choices)
+    cfg = compose_checked(choices)
+    reference = compose_checked(reference_overrides(choices))
+    case = build_case(cfg, reference_cfg=reference)
+    if parameters:
+        case = case.with_values(parameters)
+        choices = [*choices, *(f"{k}={v!r}" if isinstance(v, float) else f"{k}={v}"
+                               for k, v in parameters.items())]
+    return case, choices
+
+
+def default_case(overrides: Sequence[str] | Mapping[str, Any] = ()) -> Case:
+    """The :class:`Case` of the package's configuration (with ``overrides``): the
+    parameter dataclasses to change with ``dataclasses.replace`` or
+    :meth:`Case.with_values` and run with :func:`hammerstudy.simulate_case`."""
+    return case_from_overrides(overrides)[0]
+
+
+def simulate(overrides: Sequence[str] | Mapping[str, Any] = ()) -> SimulationResult:
+    """Run the model on the package's configuration with Hydra override strings or a
+    ``{key: value}`` mapping.
+
+    >>> res = simulate(["tool.speed_bpm=2600", "hav=iso10068_4dof"])        # doctest: +SKIP
+    >>> res = simulate({"tool.speed_bpm": 2600, "hav": "iso10068_4dof"})    # doctest: +SKIP
+    >>> res.metrics["handle_acc_hw_rms_m_s2"], res.regime                    # doctest: +SKIP
+
+    Anything but a list of strings or a mapping is a one-line ``TypeError``; a bad
+    key or value a one-line ``ValueError`` naming it.
     """
-    overrides = list(overrides)
-    _check_group_overrides(overrides)
-    return run_case(build_case(_compose_checked(overrides)), overrides)
+    case, _ = case_from_overrides(overrides)
+    set_cache_dir(CACHE_DIR)
+    return simulate_case(case)
 
 
-def run_case(case: Case, overrides: Sequence[str] = ()) -> SimulationResult:
-    """Run a built case; ``overrides`` (those it was composed with) define the nominal
-    configuration a continuation starts from."""
-    initial = None
-    if case.settings.initial_state == "continuation":
-        initial = continuation_state(overrides)
-    result = run(case.tool, case.workpiece, case.hand, case.settings, initial)
-    result.info["config"] = case.config
-    result.info["config_hash"] = case.config_hash
-    result.info["initial_state"] = result.initial_state.strategy
-    return result
+def hand_arm_model(
+    name: str, glove: str | None = None, overrides: Sequence[str] = ()
+) -> HandArmModel:
+    """The linear hand-arm model of the ``hav`` option ``name``, bare (``glove=None``) or
+    with the ``glove`` option; ``overrides`` are further Hydra overrides, e.g.
+    ``["hav.upper_arm_inertia_kg_m2=0.061"]``."""
+    glove = "none" if glove is None else glove
+    choices = [f"hav={name}", f"glove={glove}"]
+    check_group_choices(choices)
+    cfg = compose_checked([*choices, *overrides])
+    obj = OmegaConf.to_object(cfg)
+    from ..models.hand_arm import build_hand_arm
+
+    hand_arm, glove_params = _hand_arm(obj.hav), _glove(obj.glove)
+    try:
+        return build_hand_arm(hand_arm, glove_params)
+    except ValueError as error:
+        text = str(error)
+        raise ValueError(text if text.startswith(("hav.", "glove.")) else f"hav.{text}") \
+            from None

@@ -29,7 +29,7 @@ def collect_sweep(sweep_dir: Path, swept: list[str] | None = None) -> Path:
 
 
 def _sweep_report(sweep_dir: Path, frame, swept: list[str]) -> None:
-    from ..study import report
+    from ..report.grid import write_grid_report
 
     groups = [f"group.{k}" for k in swept if f"group.{k}" in frame.columns]
     factors = [f"cfg.{k}" for k in swept if f"cfg.{k}" in frame.columns]
@@ -45,7 +45,7 @@ def _sweep_report(sweep_dir: Path, frame, swept: list[str]) -> None:
         if m in frame.columns
     ]
     if factors and metrics:
-        report.write_grid_report(
+        write_grid_report(
             sweep_dir,
             frame,
             factors=factors,

@@ -82,9 +82,9 @@ def split_sweeps(overrides: Sequence[str]) -> tuple[list[str], list[tuple[str, l
 
 def precheck(overrides: Sequence[str]) -> None:
     """Compose and convert every configuration the command line will run; raise on the
-    first bad one (with the error as Hydra's composition or our validation gives it)."""
-    from .build import _check_group_overrides, build_case
-    from .compose import compose
+    first bad one (with the error as Hydra's composition or our validation gives it).
+    A design study's file, factors and overrides are checked too."""
+    from .build import build_case, check_group_choices, compose_checked, reference_overrides
 
     user = [o for o in overrides if not o.lstrip("+~").startswith(("hydra.", "hydra/"))]
     for item in user:
@@ -94,10 +94,10 @@ def precheck(overrides: Sequence[str]) -> None:
     plain, sweeps = split_sweeps(user)
     variants = [plain] + [[*plain, f"{key}={value}"] for key, values in sweeps for value in values]
     for variant in variants:
-        _check_group_overrides(variant)
-        cfg = compose(variant)
-        build_case(cfg)
+        check_group_choices(variant)
+        cfg = compose_checked(variant)
+        build_case(cfg, reference_cfg=compose_checked(reference_overrides(variant)))
         if cfg.study.kind in ("grid", "sobol", "morris"):
-            from .studies import check_study
+            from .studies import prepare_study
 
-            check_study(cfg)
+            prepare_study(cfg, variant)

@@ -1,6 +1,6 @@
 """The Hydra entry point: ``python -m hammerstudy [overrides]``.
 
-Composes ``conf/config.yaml`` (tool, hand-arm, glove, workpiece, solver and study
+Composes ``hammerstudy/conf/config.yaml`` (tool, hand-arm, glove, workpiece, solver and study
 groups) and runs what ``study`` asks for:
 
 * ``study=single`` (default): one simulation; prints its metrics (beside the thesis's
@@ -28,18 +28,19 @@ from hydra.core.hydra_config import HydraConfig
 from hydra.types import RunMode
 from omegaconf import DictConfig
 
-from ..study.simulate import SimulationError
+from ..metrics.exposure import exposure_verdict
+from ..report.chapter4 import nominal_thesis_values
+from ..sim.run import SimulationError, set_cache_dir, simulate_case
 from ..study.store import RunStore, record_failure, record_from_result
-from ..study.thesis import nominal_thesis_values
-from .build import build_case, run_case
-from .compose import CONF_DIR
+from .build import CACHE_DIR, build_case, compose_checked, reference_overrides
+from .compose import CONF_MODULE, add_config_dir
 from .errors import one_line, precheck
-from .schema import ConfigRangeError, register_schemas
+from .schema import register_schemas
 
 log = logging.getLogger("hammerstudy")
 
 _DEBUG = False
-_USER_ERRORS = (ConfigRangeError, ValueError, SimulationError)
+_USER_ERRORS = (ValueError, SimulationError)
 
 
 def format_metrics(
@@ -76,7 +77,7 @@ def _fail(error: BaseException) -> None:
     sys.exit(2)
 
 
-@hydra.main(config_path=str(CONF_DIR), config_name="config", version_base="1.3")
+@hydra.main(config_path=f"pkg://{CONF_MODULE}", config_name="config", version_base="1.3")
 def _main(cfg: DictConfig) -> float:
     hydra_cfg = HydraConfig.get()
     overrides = list(hydra_cfg.overrides.task)
@@ -107,12 +108,13 @@ def _single(cfg: DictConfig, overrides: list[str], hydra_cfg) -> float:
     study_id = Path(hydra_cfg.sweep.dir).name if multirun else "single"
     index = int(hydra_cfg.job.num) if multirun else 0
     try:
-        case = build_case(cfg)
+        case = build_case(cfg, reference_cfg=compose_checked(reference_overrides(overrides)))
         stored = multirun and cfg.resume and not cfg.force
         if stored and case.config_hash in store.completed_run_ids():
             log.info("job %d: already stored (resume=true; force=true reruns it)", index)
             return math.nan
-        result = run_case(case, overrides)
+        set_cache_dir(CACHE_DIR)
+        result = simulate_case(case)
     except _USER_ERRORS as error:
         if not multirun:
             _fail(error)
@@ -135,6 +137,7 @@ def _single(cfg: DictConfig, overrides: list[str], hydra_cfg) -> float:
         return math.nan
     reference = nominal_thesis_values() if _is_nominal(overrides) else None
     print(format_metrics(result.metrics, result.regime, reference))
+    print(exposure_verdict(result.metrics, case.exposure.daily_hours))
     record = record_from_result(
         result,
         study_id=study_id,
@@ -155,7 +158,7 @@ def _single(cfg: DictConfig, overrides: list[str], hydra_cfg) -> float:
     }
     (out / "metrics.json").write_text(json.dumps(summary, indent=2, default=float))
     if cfg.rerun != "off":
-        from ..study.rerun_log import log_series
+        from ..report.rerun_log import log_series
 
         path = out / "run.rrd" if cfg.rerun == "save" else None
         log_series(
@@ -183,6 +186,12 @@ def main() -> None:
 
     args, _ = get_args_parser().parse_known_args(sys.argv[1:])
     overrides = list(args.overrides or [])
+    if args.config_dir:
+        try:
+            add_config_dir(args.config_dir)
+        except ValueError as error:
+            print(f"hammerstudy: error: {error}", file=sys.stderr)
+            sys.exit(2)
     if _DEBUG:
         os.environ["HYDRA_FULL_ERROR"] = "1"
     if not (args.help or args.hydra_help or args.cfg or args.info or args.shell_completion):

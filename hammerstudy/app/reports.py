@@ -4,7 +4,8 @@
 tables and plots like the thesis's Figures 2.7-2.14).
 ``chapter4``: every case of the thesis's Tables 4.3-4.14 simulated, each thesis value
 beside ours with the error and whether the change from the table's nominal case agrees
-in direction; rows MODEL.md lists as irreproducible are flagged, not hidden.
+in direction; rows where no reading of the equations reproduces the thesis
+(``docs/model.md#where-the-model-and-the-thesis-disagree``) are flagged, not hidden.
 """
 
 from __future__ import annotations
@@ -13,22 +14,22 @@ import argparse
 import csv
 import math
 import sys
+from importlib import resources
 from pathlib import Path
 
 import yaml
 from omegaconf import OmegaConf
 
-from ..study.hand_arm_report import BENT_ARM_OPTIONS, GLOVE_OPTION, HAV_OPTIONS, write_report
-from ..study.thesis import (
+from ..report.chapter4 import (
     Chapter4Spec,
     case_overrides,
     compare,
     thesis_rows,
     write_chapter4_report,
 )
-from .build import simulate
-from .build_hand_arm import hand_arm_from_overrides
-from .compose import CONF_DIR, compose
+from ..report.hand_arm import BENT_ARM_OPTIONS, GLOVE_OPTION, HAV_OPTIONS, write_report
+from .build import hand_arm_model, simulate
+from .compose import compose
 
 __all__ = ["hand_arm_cases", "chapter4_comparison", "main"]
 
@@ -39,9 +40,9 @@ def hand_arm_cases():
     """(hav option, glove option, model) for every option, bent-arm ones also gloved."""
     cases = []
     for name in HAV_OPTIONS:
-        cases.append((name, "none", hand_arm_from_overrides(name, "none")))
+        cases.append((name, "none", hand_arm_model(name)))
         if name in BENT_ARM_OPTIONS:
-            cases.append((name, GLOVE_OPTION, hand_arm_from_overrides(name, GLOVE_OPTION)))
+            cases.append((name, GLOVE_OPTION, hand_arm_model(name, GLOVE_OPTION)))
     return cases
 
 
@@ -55,8 +56,8 @@ def _simulate_case(overrides: tuple[str, ...]) -> dict:
 
 def chapter4_spec() -> Chapter4Spec:
     """``studies/chapter4.yaml``: the Chapter-4 cases as configuration changes."""
-    path = CONF_DIR.parent / "studies" / "chapter4.yaml"
-    return Chapter4Spec.from_mapping(yaml.safe_load(path.read_text()), str(path))
+    text = resources.files("hammerstudy.studies").joinpath("chapter4.yaml").read_text()
+    return Chapter4Spec.from_mapping(yaml.safe_load(text), "hammerstudy/studies/chapter4.yaml")
 
 
 def chapter4_comparison(n_jobs: int = 2, extra: tuple[str, ...] = ()) -> list[dict]:

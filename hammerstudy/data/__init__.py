@@ -1,6 +1,6 @@
-"""Data shipped with the package: the thesis's tables (``thesis_tables.csv``), a copy of
-``shared/data/thesis_tables.csv`` — every numeric table of Wang (2014) that a model
-result can be compared with, one value a row (table, case, quantity, value, unit, note)."""
+"""Data shipped with the package: the thesis's tables (``thesis_tables.csv``) — every
+numeric table of Wang (2014) that a model result can be compared with, transcribed one
+value a row (table, case, quantity, value, unit, note)."""
 
 from importlib import resources
 

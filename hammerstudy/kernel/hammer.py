@@ -1,29 +1,35 @@
 """The compiled kernel: right-hand side, integrators and the flat-array layout.
 
 Everything jitted lives in this one module, with every compile-time constant it uses
-(the index enums :class:`P`, :class:`S`, :class:`A`), because numba's on-disk cache
-(``cache=True``) is invalidated only when the source file of a function changes: a
-jitted integrator in another file would keep an inlined, stale right-hand side.
+(the index enums), because numba's on-disk cache (``cache=True``) is invalidated only
+when the source file of a function changes: a jitted integrator in another file would
+keep an inlined, stale right-hand side.
 
-Arrays, all float64 and passed as arguments (nothing is closed over, so one
-compilation serves every design point):
+Inputs and outputs are flat float64 arrays grouped in three named tuples, so that one
+compilation serves every design point (nothing is closed over):
 
-* ``p`` — the parameters, indexed by :class:`P` (:func:`pack_parameters`);
-* ``hand_minv`` (n×n), ``hand_k``, ``hand_c`` ((n+1)×(n+1), index 0 the handle) — the
-  hand-arm model;
-* ``y`` — the state (:class:`S`), absolute positions positive downward: ``z_C, z_S,
-  z_B, z_T`` (body, striker, bolt, bit) [m], their velocities [m/s], ``P_UC`` [Pa],
-  ``rho_UC`` [kg/m^3], ``z_E`` (plastic-zone deformation of the workpiece) [m], then
-  the n hand-arm coordinates and their n velocities.
+* :class:`Model` — the parameter vector ``p`` (indexed by :class:`P`, filled by
+  :func:`hammerstudy.kernel.pack.pack_model`) and the hand-arm matrices: the inverse
+  mass matrix (n×n) and the stiffness and damping matrices ((n+1)×(n+1), index 0 the
+  handle);
+* :class:`StepControl` — the settings of the adaptive integrator;
+* :class:`Record` — what an integration writes: samples of the state, its derivative
+  and the auxiliary outputs (:class:`A`) on a fixed grid, channel-major
+  ``(channels, samples)`` so that reductions read contiguous channels; contact-onset
+  times and striker velocities; the extremes over the measured span (:class:`Peak`);
+  and the counters (:class:`Counter`).
 
-Integrators: adaptive Dormand-Prince 5(4) with dense output and switch location, and
-fixed-step classical RK4 as a cross-check. Both write the state, its derivative and
-the auxiliary outputs on a fixed sampling grid (channel-major, ``(channels,
-samples)``, so that reductions read contiguous channels) and return a status code
-(:data:`STATUS`). References: Dormand & Prince (1980), *J. Comput. Appl. Math.* 6,
-19-26; dense output and step control after Hairer, Nørsett & Wanner, *Solving
-Ordinary Differential Equations I*, 2nd ed. (1993), §II.4-II.6 (DOPRI5), §IV.2 (PI
-control).
+The state ``y`` (:class:`S`) holds absolute positions, positive downward: ``z_C, z_S,
+z_B, z_T`` (body, striker, bolt, bit) [m], their velocities [m/s], ``P_UC`` [Pa],
+``rho_UC`` [kg/m^3], ``z_E`` (plastic-zone deformation of the workpiece) [m], then the
+n hand-arm coordinates [m or rad] and their n velocities.
+
+Integrators return a :class:`Status`: adaptive Dormand-Prince 5(4) with dense output
+and switch location (:func:`integrate_dopri5`), and fixed-step classical RK4 as a
+cross-check (:func:`integrate_rk4`). References: Dormand & Prince (1980), *J. Comput.
+Appl. Math.* 6, 19-26; dense output and step control after Hairer, Nørsett & Wanner,
+*Solving Ordinary Differential Equations I*, 2nd ed. (1993), §II.4-II.6 (DOPRI5),
+§IV.2 (PI control). The equations are derived in ``docs/model.md``.
 """
 
 from __future__ import annotations
@@ -31,79 +37,88 @@ from __future__ import annotations
 import math
 import time
 from enum import IntEnum
+from typing import NamedTuple
 
 import numba as nb
 import numpy as np
-
-from ..models.hammer import ToolParameters, WorkpieceParameters, orifice_area_m2
-from ..models.hand_arm import HandArmModel
 
 __all__ = [
     "P",
     "S",
     "A",
-    "PEAK",
-    "STAT",
-    "STATUS",
+    "Switch",
+    "Status",
+    "Counter",
+    "Peak",
+    "Model",
+    "StepControl",
+    "Record",
+    "STATUS_MESSAGES",
     "N_TOOL_STATES",
-    "N_SWITCHES",
+    "nozzle_mass_flux",
     "orifice_open_fraction",
     "rhs",
     "switches",
     "integrate_dopri5",
     "integrate_rk4",
-    "pack_parameters",
-    "n_states",
 ]
 
 
 class P(IntEnum):
-    """Indices into the kernel's flat parameter array (see :func:`pack_parameters`).
+    """Indices into the kernel's flat parameter vector ``p``.
 
-    An ``IntEnum`` so the compiled kernel reads its members as compile-time constants."""
+    An ``IntEnum`` so that the compiled kernel reads its members as compile-time
+    constants. The entries filled straight from a declared parameter are named by that
+    field's declaration (``kernel="K_SB"`` in
+    :class:`~hammerstudy.models.hammer.ToolParameters`, with its unit); the
+    :data:`~hammerstudy.kernel.pack.DERIVED_ENTRIES` are computed by
+    :func:`~hammerstudy.kernel.pack.pack_model`. The enum stays in this module because
+    numba's cache is keyed to this file: a layout defined elsewhere could change under
+    a stale compiled kernel.
+    """
 
     OMEGA = 0  # crank speed [rad/s]
     CRANK_PHASE = 1  # crank angle at t = 0 [rad]
-    R = 2  # crank radius [m]
-    L_ROD = 3
-    A_UC = 4
+    R = 2  # r, crank radius [m]
+    L_ROD = 3  # l_rod, connecting-rod length [m]
+    A_UC = 4  # upper-chamber area [m^2]
     A_UH = 5  # total orifice area [m^2]
-    D_UH = 6
-    L_UH = 7
-    L_SP_MIN = 8
-    L_SU = 9
-    L_BS_MIN = 10
-    L_BC_MIN = 11
-    L_TB_MIN = 12
-    L_CBC_MAX = 13
-    L_UCD = 14
-    L_CB = 15
-    F_S_MIN = 16
-    K_S = 17
+    D_UH = 6  # orifice diameter [m]
+    L_UH = 7  # orifice centre position [m]
+    L_SP_MIN = 8  # (L_SP)min [m]
+    L_SU = 9  # striker reference to upper edge [m]
+    L_BS_MIN = 10  # (L_BS)min [m]
+    L_BC_MIN = 11  # (L_BC)min [m]
+    L_TB_MIN = 12  # (L_TB)min [m]
+    L_CBC_MAX = 13  # (L_CBC)max, bushing seat [m]
+    L_UCD = 14  # upper control disk length [m]
+    L_CB = 15  # control bushing length [m]
+    F_S_MIN = 16  # (F_S)min, spring preload [N]
+    K_S = 17  # spring rate [N/m]
     M_C = 18  # body mass plus the hand's contact (tissue) mass [kg]
-    M_S = 19
-    M_B = 20
-    M_T = 21
-    C_FS = 22
-    C_FT = 23
-    K_SB = 24
-    C_SB = 25
-    K_BT = 26
-    C_BT = 27
-    K_CB = 28
-    C_CB = 29
-    P_A = 30
-    RHO_A = 31
-    GAMMA = 32
-    G = 33
+    M_S = 19  # striker mass [kg]
+    M_B = 20  # bolt mass [kg]
+    M_T = 21  # bit mass [kg]
+    C_FS = 22  # striker friction [N s/m]
+    C_FT = 23  # bit friction [N s/m]
+    K_SB = 24  # striker-bolt stiffness [N/m]
+    C_SB = 25  # striker-bolt damping [N s/m]
+    K_BT = 26  # bolt-bit stiffness [N/m]
+    C_BT = 27  # bolt-bit damping [N s/m]
+    K_CB = 28  # bolt-body stiffness [N/m]
+    C_CB = 29  # bolt-body damping [N s/m]
+    P_A = 30  # atmospheric pressure [Pa]
+    RHO_A = 31  # atmospheric density [kg/m^3]
+    GAMMA = 32  # heat-capacity ratio [-]
+    G = 33  # gravity [m/s^2]
     CHOKED = 34  # 1.0: choked-flow option on
     CLIP = 35  # 1.0: contact forces clipped at zero
-    LEAK_AREA = 36
-    K_E = 37
-    K_P = 38
-    C_P = 39
-    TIP_SEPARATION = 40
-    F_PUSH = 41
+    LEAK_AREA = 36  # seal leak area [m^2]
+    K_E = 37  # workpiece elastic stiffness [N/m]
+    K_P = 38  # workpiece plastic stiffness [N/m]
+    C_P = 39  # workpiece plastic damping [N s/m]
+    TIP_SEPARATION = 40  # 1.0: the tip may leave the workpiece
+    F_PUSH = 41  # net static push [N]
     BODY_MASS_ONLY = 42  # M_C without the contact mass: weight term [kg]
     HANDLE_REF = 43  # absolute body position where the hand's deviation is zero [m]
     PISTON_RUNNING = 44  # 0.0 stops the piston (checks)
@@ -150,14 +165,128 @@ class A(IntEnum):
     SIZE = 14
 
 
-#: Switching functions: the places where the right-hand side jumps (contact gaps,
-#: where the damper force C*v appears or vanishes; the bushing seat, where the spring
-#: preload vanishes). Kinks (orifice rims, P_UC = P_a, a clipped force reaching zero,
-#: the tip leaving the workpiece) are left to the error control: locating them cost a
-#: third more right-hand-side calls and moved no metric by more than 0.05 %. With
-#: ``clip_contact_forces`` on, the force reaching zero ends a contact, so it is located
-#: too (switches 4-6, constant otherwise).
-N_SWITCHES = 7
+class Switch(IntEnum):
+    """Switching functions: where the right-hand side jumps.
+
+    The contact gaps (positive in contact), where the damper force C*v appears or
+    vanishes; the bushing seat (positive when seated), where the spring preload
+    vanishes (Eq. 3.21); with ``clip_contact_forces`` on, the three contact forces,
+    whose reaching zero ends a contact (constant otherwise). Kinks (orifice rims,
+    ``P_UC = P_a``, the tip leaving the workpiece) are left to the error control:
+    locating them cost a third more right-hand-side calls and moved no metric by more
+    than 0.05 %.
+    """
+
+    STRIKER_BOLT_GAP = 0
+    BOLT_BIT_GAP = 1
+    BOLT_BODY_GAP = 2
+    BUSHING_SEAT = 3
+    STRIKER_BOLT_FORCE = 4
+    BOLT_BIT_FORCE = 5
+    BOLT_BODY_FORCE = 6
+    COUNT = 7
+
+
+N_SWITCHES = int(Switch.COUNT)
+
+
+class Status(IntEnum):
+    """What an integrator returns."""
+
+    OK = 0
+    NONPHYSICAL = 1
+    NOT_FINITE = 2
+    STEP_LIMIT = 3
+    STEP_UNDERFLOW = 4
+    WALL_TIME = 5
+
+
+#: One line per :class:`Status`, for error messages.
+STATUS_MESSAGES = {
+    Status.OK: "ok",
+    Status.NONPHYSICAL: "non-physical state (chamber length <= 0 or pressure/density <= 0)",
+    Status.NOT_FINITE: "state became NaN or infinite",
+    Status.STEP_LIMIT: "step limit reached (sim.max_steps)",
+    Status.STEP_UNDERFLOW: "step size underflow: the error control could not resolve the "
+                           "motion away from a located switch",
+    Status.WALL_TIME: "wall-time limit reached (sim.max_wall_s)",
+}
+
+
+class Counter(IntEnum):
+    """Indices of the integrator's counters (``Record.counters``)."""
+
+    ACCEPTED = 0
+    REJECTED = 1
+    RHS_CALLS = 2
+    STRIKER_BOLT_ONSETS = 3
+    BOLT_BIT_ONSETS = 4
+    BOLT_BODY_ONSETS = 5
+    STOP_TIME_S = 6  # where the integration ended [s]
+    EVENT_RETRIES = 7  # steps cut short to land before a switch
+    SWITCH_CROSSINGS = 8  # Euler steps across a located switch
+    SIZE = 9
+
+
+class Peak(IntEnum):
+    """Indices of the extremes tracked over the measured span (``Record.peaks``)."""
+
+    BIT_ACC_MAX = 0
+    BIT_ACC_MIN = 1
+    BODY_ACC_MAX = 2
+    BODY_ACC_MIN = 3
+    CUTTING_MAX = 4
+    SIZE = 5
+
+
+class Model(NamedTuple):
+    """The system as flat arrays: parameters (:class:`P`) and hand-arm matrices."""
+
+    parameters: np.ndarray  # (P.SIZE,)
+    hand_inverse_mass: np.ndarray  # (n, n) [1/kg, 1/(kg m^2)]
+    hand_stiffness: np.ndarray  # (n+1, n+1) [N/m, N m/rad], index 0 the handle
+    hand_damping: np.ndarray  # (n+1, n+1) [N s/m, N m s/rad]
+
+
+class StepControl(NamedTuple):
+    """Settings of :func:`integrate_dopri5`.
+
+    The error of a step is ``rms(e_i / (rtol (error_scale_i + error_relative_weight_i
+    max|y_i|)))``; ``event_min_step_s`` bounds the step that crosses a located switch;
+    ``deadline`` is a ``time.perf_counter()`` value (0: none).
+    """
+
+    rtol: float
+    error_scale: np.ndarray
+    error_relative_weight: np.ndarray
+    initial_step_s: float
+    max_step_s: float
+    event_min_step_s: float
+    max_steps: int
+    deadline: float
+
+
+class Record(NamedTuple):
+    """What an integration writes.
+
+    Samples at ``first_sample_s + j * sample_step_s`` for every column ``j`` of
+    ``states`` / ``derivatives`` (:class:`S` rows) and ``aux`` (:class:`A` rows); the
+    integration ends at the last sample. Onsets of the contact pairs and the extremes
+    are counted after ``count_from_s``; the times of the striker-bolt onsets and the
+    striker's absolute velocity there [m/s] go to ``onset_times`` /
+    ``onset_velocities`` (as many as they hold).
+    """
+
+    first_sample_s: float
+    sample_step_s: float
+    states: np.ndarray
+    derivatives: np.ndarray
+    aux: np.ndarray
+    count_from_s: float
+    onset_times: np.ndarray
+    onset_velocities: np.ndarray
+    peaks: np.ndarray
+    counters: np.ndarray
 
 
 @nb.njit(cache=True, inline="always")
@@ -175,6 +304,24 @@ def orifice_open_fraction(edge_rel_m, orifice_position_m, orifice_diameter_m):
         return 0.0
     phi = 0.5 * math.pi - math.asin(u)
     return 1.0 - (2.0 * phi - math.sin(2.0 * phi)) / (2.0 * math.pi)
+
+
+@nb.njit(cache=True, inline="always")
+def nozzle_mass_flux(p_up, rho_up, ratio, gamma, choked):
+    """Mass flux [kg/(s m^2)] of reversible adiabatic nozzle flow from the stagnation
+    state ``p_up`` [Pa], ``rho_up`` [kg/m^3] to the pressure ratio ``ratio`` = p_down/p_up.
+
+    Wang (2014) Eqs. 3.16-3.17 (the subsonic law ``rho_up r^(1/gamma) sqrt(2 gamma/(gamma-1)
+    p_up/rho_up (1 - r^((gamma-1)/gamma)))``); with ``choked`` the ratio is held at the
+    critical ``(2/(gamma+1))^(gamma/(gamma-1))`` below it, where the throat is sonic.
+    """
+    kappa = (gamma - 1.0) / gamma
+    if choked:
+        critical = (2.0 / (gamma + 1.0)) ** (1.0 / kappa)
+        if ratio < critical:
+            ratio = critical
+    speed = math.sqrt(2.0 / kappa * p_up / rho_up * max(1.0 - ratio**kappa, 0.0))
+    return rho_up * ratio ** (1.0 / gamma) * speed
 
 
 @nb.njit(cache=True)
@@ -241,11 +388,13 @@ def rhs(t, y, p, hand_minv, hand_k, hand_c, dydt, aux, work):
     nonphysical = 0.0
     if x <= 0.0 or pressure <= 0.0 or density <= 0.0:
         nonphysical = 1.0
-    area_eff = c_au * p[P.A_UH] + p[P.LEAK_AREA]
-    kappa = (gamma - 1.0) / gamma
-    critical_ratio = (2.0 / (gamma + 1.0)) ** (1.0 / kappa)
+    # Orifices: the thesis's subsonic nozzle law (choked only with tool.choked_flow);
+    # the seal leak: the same nozzle law, always choked where the flow is sonic. Both
+    # carry the upstream side's stagnation state, chamber or atmosphere.
+    area_orifice = c_au * p[P.A_UH]
+    leak_area = p[P.LEAK_AREA]
     mdot_out = 0.0
-    if area_eff > 0.0 and nonphysical == 0.0:
+    if (area_orifice > 0.0 or leak_area > 0.0) and nonphysical == 0.0:
         if pressure >= p_a:
             p_up = pressure
             rho_up = density
@@ -254,10 +403,12 @@ def rhs(t, y, p, hand_minv, hand_k, hand_c, dydt, aux, work):
             p_up = p_a
             rho_up = p[P.RHO_A]
             ratio = pressure / p_a
-        if p[P.CHOKED] > 0.5 and ratio < critical_ratio:
-            ratio = critical_ratio
-        speed = math.sqrt(2.0 / kappa * p_up / rho_up * max(1.0 - ratio**kappa, 0.0))
-        mdot = area_eff * rho_up * ratio ** (1.0 / gamma) * speed
+        mdot = 0.0
+        if area_orifice > 0.0:
+            mdot += area_orifice * nozzle_mass_flux(p_up, rho_up, ratio, gamma,
+                                                    p[P.CHOKED] > 0.5)
+        if leak_area > 0.0:
+            mdot += leak_area * nozzle_mass_flux(p_up, rho_up, ratio, gamma, True)
         mdot_out = mdot if pressure >= p_a else -mdot
     x_safe = x if x > 1e-9 else 1e-9
     volume_rate_term = v_pc - v_sc  # -(dV/dt)/A_UC
@@ -370,79 +521,46 @@ def rhs(t, y, p, hand_minv, hand_k, hand_c, dydt, aux, work):
 
 @nb.njit(cache=True)
 def switches(y, p, sw):
-    """Switching functions whose sign changes mark jumps of the right-hand side:
-    the striker-bolt, bolt-bit and bolt-body contact gaps (positive in contact), the
-    bushing seat (positive when seated) and, with clipping on, the three contact forces.
-    The integrator lands a step just before the first change and crosses it with a tiny
-    step (see :func:`integrate_dopri5`).
-    """
+    """The switching functions (:class:`Switch`) at state ``y``. The integrator lands a
+    step just before the first sign change and crosses it with a step of at most
+    ``event_min_step_s`` (see :func:`integrate_dopri5`)."""
     z_c = y[S.Z_BODY]
     z_bc = y[S.Z_BOLT] - z_c
-    sw[0] = (y[S.Z_STRIKER] - z_c) - z_bc + p[P.L_BS_MIN]
-    sw[1] = z_bc - (y[S.Z_BIT] - z_c) + p[P.L_TB_MIN]
-    sw[2] = p[P.L_BC_MIN] - z_bc
-    sw[3] = z_bc - p[P.L_UCD] - p[P.L_CBC_MAX]
+    sw[Switch.STRIKER_BOLT_GAP] = (y[S.Z_STRIKER] - z_c) - z_bc + p[P.L_BS_MIN]
+    sw[Switch.BOLT_BIT_GAP] = z_bc - (y[S.Z_BIT] - z_c) + p[P.L_TB_MIN]
+    sw[Switch.BOLT_BODY_GAP] = p[P.L_BC_MIN] - z_bc
+    sw[Switch.BUSHING_SEAT] = z_bc - p[P.L_UCD] - p[P.L_CBC_MAX]
     if p[P.CLIP] > 0.5:
-        sw[4] = p[P.K_SB] * sw[0] + p[P.C_SB] * (y[S.V_STRIKER] - y[S.V_BOLT])
-        sw[5] = p[P.K_BT] * sw[1] + p[P.C_BT] * (y[S.V_BOLT] - y[S.V_BIT])
-        sw[6] = p[P.K_CB] * sw[2] - p[P.C_CB] * (y[S.V_BOLT] - y[S.V_BODY])
+        sw[Switch.STRIKER_BOLT_FORCE] = p[P.K_SB] * sw[Switch.STRIKER_BOLT_GAP] + p[P.C_SB] * (
+            y[S.V_STRIKER] - y[S.V_BOLT])
+        sw[Switch.BOLT_BIT_FORCE] = p[P.K_BT] * sw[Switch.BOLT_BIT_GAP] + p[P.C_BT] * (
+            y[S.V_BOLT] - y[S.V_BIT])
+        sw[Switch.BOLT_BODY_FORCE] = p[P.K_CB] * sw[Switch.BOLT_BODY_GAP] - p[P.C_CB] * (
+            y[S.V_BOLT] - y[S.V_BODY])
     else:
-        sw[4] = sw[5] = sw[6] = 1.0
+        sw[Switch.STRIKER_BOLT_FORCE] = 1.0
+        sw[Switch.BOLT_BIT_FORCE] = 1.0
+        sw[Switch.BOLT_BODY_FORCE] = 1.0
 
 
 # ------------------------------------------------------------------ integrators
 AUX_SIZE = int(A.SIZE)
 
-#: Return codes of the integrators.
-STATUS = {
-    0: "ok",
-    1: "non-physical state (chamber length <= 0 or pressure/density <= 0)",
-    2: "state became NaN or infinite",
-    3: "step limit reached",
-    4: "step size underflow",
-    5: "wall-time limit reached (sim.max_wall_s)",
-}
-
-
-class STAT(IntEnum):
-    """Indices of the integrator statistics array."""
-
-    ACCEPTED = 0
-    REJECTED = 1
-    RHS_CALLS = 2
-    STRIKER_BOLT_ONSETS = 3
-    BOLT_BIT_ONSETS = 4
-    BOLT_BODY_ONSETS = 5
-    T_STOP = 6
-    EVENT_RETRIES = 7
-    SIZE = 8
-
-
-class PEAK(IntEnum):
-    """Indices of the extrema tracked over the measured window (``peaks`` array)."""
-
-    BIT_ACC_MAX = 0
-    BIT_ACC_MIN = 1
-    BODY_ACC_MAX = 2
-    BODY_ACC_MIN = 3
-    CUTTING_MAX = 4
-    SIZE = 5
-
 
 @nb.njit(cache=True, inline="always")
 def _track_peaks(dy, aux, peaks):
     a = dy[S.V_BIT]
-    if a > peaks[PEAK.BIT_ACC_MAX]:
-        peaks[PEAK.BIT_ACC_MAX] = a
-    if a < peaks[PEAK.BIT_ACC_MIN]:
-        peaks[PEAK.BIT_ACC_MIN] = a
+    if a > peaks[Peak.BIT_ACC_MAX]:
+        peaks[Peak.BIT_ACC_MAX] = a
+    if a < peaks[Peak.BIT_ACC_MIN]:
+        peaks[Peak.BIT_ACC_MIN] = a
     a = dy[S.V_BODY]
-    if a > peaks[PEAK.BODY_ACC_MAX]:
-        peaks[PEAK.BODY_ACC_MAX] = a
-    if a < peaks[PEAK.BODY_ACC_MIN]:
-        peaks[PEAK.BODY_ACC_MIN] = a
-    if aux[A.F_CUTTING] > peaks[PEAK.CUTTING_MAX]:
-        peaks[PEAK.CUTTING_MAX] = aux[A.F_CUTTING]
+    if a > peaks[Peak.BODY_ACC_MAX]:
+        peaks[Peak.BODY_ACC_MAX] = a
+    if a < peaks[Peak.BODY_ACC_MIN]:
+        peaks[Peak.BODY_ACC_MIN] = a
+    if aux[A.F_CUTTING] > peaks[Peak.CUTTING_MAX]:
+        peaks[Peak.CUTTING_MAX] = aux[A.F_CUTTING]
 
 
 # Dormand-Prince 5(4) tableau
@@ -477,6 +595,10 @@ D1, D3, D4, D5, D6, D7 = (
 )
 
 
+#: Smallest step the error control may take before the run fails [s].
+MIN_STEP_S = 1e-14
+
+
 @nb.njit(cache=True)
 def _past(deadline):
     """Whether the wall clock is past ``deadline`` (a ``time.perf_counter()`` value)."""
@@ -493,67 +615,58 @@ def _dense(r1, r2, r3, r4, r5, theta, out):
 
 
 @nb.njit(cache=True, inline="always")
-def _count_onsets(sw_old, sw_new, t_new, onset_times, stats):
-    if sw_old[0] <= 0.0 < sw_new[0]:
-        k = int(stats[STAT.STRIKER_BOLT_ONSETS])
-        if k < onset_times.shape[0]:
-            onset_times[k] = t_new
-        stats[STAT.STRIKER_BOLT_ONSETS] += 1.0
-    if sw_old[1] <= 0.0 < sw_new[1]:
-        stats[STAT.BOLT_BIT_ONSETS] += 1.0
-    if sw_old[2] <= 0.0 < sw_new[2]:
-        stats[STAT.BOLT_BODY_ONSETS] += 1.0
+def _count_onsets(sw_old, sw_new, t_new, y_new, record):
+    counters = record.counters
+    if sw_old[Switch.STRIKER_BOLT_GAP] <= 0.0 < sw_new[Switch.STRIKER_BOLT_GAP]:
+        k = int(counters[Counter.STRIKER_BOLT_ONSETS])
+        if k < record.onset_times.shape[0]:
+            record.onset_times[k] = t_new
+            record.onset_velocities[k] = y_new[S.V_STRIKER]
+        counters[Counter.STRIKER_BOLT_ONSETS] += 1.0
+    if sw_old[Switch.BOLT_BIT_GAP] <= 0.0 < sw_new[Switch.BOLT_BIT_GAP]:
+        counters[Counter.BOLT_BIT_ONSETS] += 1.0
+    if sw_old[Switch.BOLT_BODY_GAP] <= 0.0 < sw_new[Switch.BOLT_BODY_GAP]:
+        counters[Counter.BOLT_BODY_ONSETS] += 1.0
 
 
 @nb.njit(cache=True)
-def _sample(t, y, p, minv, hk, hc, j, out_y, out_dy, out_aux, dy, aux, work):
-    rhs(t, y, p, minv, hk, hc, dy, aux, work)
+def _sample(t, y, model, j, record, dy, aux, work):
+    rhs(t, y, model.parameters, model.hand_inverse_mass, model.hand_stiffness,
+        model.hand_damping, dy, aux, work)
     for i in range(y.shape[0]):
-        out_y[i, j] = y[i]
-        out_dy[i, j] = dy[i]
+        record.states[i, j] = y[i]
+        record.derivatives[i, j] = dy[i]
     for i in range(aux.shape[0]):
-        out_aux[i, j] = aux[i]
+        record.aux[i, j] = aux[i]
 
 
 @nb.njit(cache=True)
-def integrate_dopri5(
-    y0,
-    t0,
-    p,
-    minv,
-    hk,
-    hc,
-    rtol,
-    scale,
-    rel_weight,
-    h_init,
-    h_max,
-    h_event_min,
-    t_out0,
-    dt_out,
-    out_y,
-    out_dy,
-    out_aux,
-    t_count0,
-    max_steps,
-    onset_times,
-    peaks,
-    stats,
-    deadline,
-):
-    """Integrate from ``t0`` to the last sample time ``t_out0 + (n_out - 1) dt_out``.
+def integrate_dopri5(y0, t0, model, control, record):
+    """Integrate from ``t0`` to the last sample time of ``record`` (a :class:`Record`)
+    with the adaptive Dormand-Prince 5(4) pair; returns a :class:`Status`.
 
-    Error control: ``err = rms(e_i / (rtol (scale_i + rel_weight_i max|y_i|)))``.
-    A step over which a switching function changes sign is shortened to end just
-    before the first change (located on the dense output by Illinois regula falsi),
-    which is then crossed by a step of at most ``h_event_min``, so contact onsets and
-    releases and the orifice edges are resolved rather than smeared over a long step. Onsets of the
-    three contact pairs after ``t_count0`` are counted in ``stats``; the times of the
-    striker-bolt onsets go to ``onset_times`` (as many as it holds). ``deadline`` (a
-    ``time.perf_counter()`` value, 0 for none) stops the run with status 5.
+    ``model`` is a :class:`Model`, ``control`` a :class:`StepControl`. A step over which
+    a switching function changes sign is shortened to end just before the first change
+    (located on the dense output by Illinois regula falsi); the switch is then crossed
+    by an explicit Euler step of at most ``control.event_min_step_s`` (exact to
+    O(h * jump) ~ 1e-7 m/s, for one RHS call instead of six). That is the only step
+    taken without error control: a step the error control shrinks below
+    ``MIN_STEP_S`` anywhere else ends the run with ``Status.STEP_UNDERFLOW``.
     """
+    p = model.parameters
+    minv = model.hand_inverse_mass
+    hk = model.hand_stiffness
+    hc = model.hand_damping
+    rtol = control.rtol
+    scale = control.error_scale
+    rel_weight = control.error_relative_weight
+    h_event_min = control.event_min_step_s
+    counters = record.counters
     ns = y0.shape[0]
-    n_out = out_y.shape[1]
+    n_out = record.states.shape[1]
+    t_out0 = record.first_sample_s
+    dt_out = record.sample_step_s
+    t_count0 = record.count_from_s
     t_end = t_out0 + (n_out - 1) * dt_out
     nhand = max(minv.shape[0], 1)
     work = np.empty(nhand)
@@ -580,39 +693,44 @@ def integrate_dopri5(
     y = y0.copy()
     t = t0
     rhs(t, y, p, minv, hk, hc, k1, aux, work)
-    stats[STAT.RHS_CALLS] += 1
+    counters[Counter.RHS_CALLS] += 1
     switches(y, p, sw_old)
     j = 0
     while j < n_out and t_out0 + j * dt_out <= t + 1e-15:
         if abs(t_out0 + j * dt_out - t) <= 1e-15:
-            _sample(t, y, p, minv, hk, hc, j, out_y, out_dy, out_aux, dy, aux, work)
+            _sample(t, y, model, j, record, dy, aux, work)
         j += 1
 
-    h = min(h_init, h_max)
+    h = min(control.initial_step_s, control.max_step_s)
     h_resume = -1.0  # step proposal saved while a step is cut short at a switch
+    crossing = False  # the next step crosses a located switch
     last_rejected = False
     err_old = 1e-4
     steps = 0
+    # a step that would end this close to t_end is stretched to end on it, so that no
+    # sliver of a step is left over
+    end_slack = 1e-12 * (1.0 + abs(t_end))
     while t < t_end:
-        if steps >= max_steps:
-            stats[STAT.T_STOP] = t
-            return 3
+        if steps >= control.max_steps:
+            counters[Counter.STOP_TIME_S] = t
+            return Status.STEP_LIMIT
         steps += 1
-        if deadline > 0.0 and (steps & 1023) == 0 and _past(deadline):
-            stats[STAT.T_STOP] = t
-            return 5
-        if t + h > t_end:
+        if control.deadline > 0.0 and (steps & 1023) == 0 and _past(control.deadline):
+            counters[Counter.STOP_TIME_S] = t
+            return Status.WALL_TIME
+        final = False
+        if t + h >= t_end - end_slack:
             h = t_end - t
-        if h < 1e-14:
-            stats[STAT.T_STOP] = t
-            return 4
-        if h <= 2.0 * h_event_min:
-            # the step across a jump (or the last sliver before t_end): explicit Euler,
-            # exact to O(h * jump) ~ 1e-7 m/s, for 1 RHS call instead of 6
+            final = True
+        if h < MIN_STEP_S and not crossing:
+            counters[Counter.STOP_TIME_S] = t
+            return Status.STEP_UNDERFLOW
+        if crossing:
             for i in range(ns):
                 ynew[i] = y[i] + h * k1[i]
             rhs(t + h, ynew, p, minv, hk, hc, k7, aux, work)
-            stats[STAT.RHS_CALLS] += 1
+            counters[Counter.RHS_CALLS] += 1
+            counters[Counter.SWITCH_CROSSINGS] += 1
             err = 0.0
             for i in range(ns):
                 r2[i] = ynew[i] - y[i]
@@ -643,7 +761,7 @@ def integrate_dopri5(
                     A71 * k1[i] + A73 * k3[i] + A74 * k4[i] + A75 * k5[i] + A76 * k6[i]
                 )
             rhs(t + h, ynew, p, minv, hk, hc, k7, aux, work)
-            stats[STAT.RHS_CALLS] += 6
+            counters[Counter.RHS_CALLS] += 6
             err = 0.0
             for i in range(ns):
                 e = h * (
@@ -657,7 +775,7 @@ def integrate_dopri5(
             if err > 1.0:
                 h *= max(0.2, 0.9 * err**-0.2)
                 last_rejected = True
-                stats[STAT.REJECTED] += 1
+                counters[Counter.REJECTED] += 1
                 continue
 
             # dense-output coefficients (also used to locate switches)
@@ -703,40 +821,44 @@ def integrate_dopri5(
                         before_first = lo
             if after_first <= 1.0:
                 if before_first * h > h_event_min:
-                    h_cut = before_first * h
+                    h_cut = before_first * h  # land just before the switch
+                    cross_next = False
                 else:
-                    h_cut = after_first * h + h_event_min
-                if h_cut < h * (1.0 - 1e-6) and h > 2.0 * h_event_min:
+                    h_cut = after_first * h + h_event_min  # the switch is right here: cross
+                    cross_next = True
+                if h_cut < h * (1.0 - 1e-6):
                     if h_resume < 0.0:
                         h_resume = h
                     h = h_cut
-                    stats[STAT.EVENT_RETRIES] += 1
+                    crossing = cross_next
+                    counters[Counter.EVENT_RETRIES] += 1
                     continue
 
         # accept
         for i in range(ns):
             if not (ynew[i] - ynew[i] == 0.0):
-                stats[STAT.T_STOP] = t + h
-                return 2
+                counters[Counter.STOP_TIME_S] = t + h
+                return Status.NOT_FINITE
         if aux[A.NONPHYSICAL] > 0.0:  # aux holds the values at (t + h, ynew)
-            stats[STAT.T_STOP] = t + h
-            return 1
-        t_new = t + h
+            counters[Counter.STOP_TIME_S] = t + h
+            return Status.NONPHYSICAL
+        t_new = t_end if final else t + h
         if t_new > t_count0:
-            _count_onsets(sw_old, sw_new, t_new, onset_times, stats)
+            _count_onsets(sw_old, sw_new, t_new, ynew, record)
             # k7 and aux hold the values at the step end: steps land just before the
             # jumps, so this catches the extremes the sampling grid may fall beside
-            _track_peaks(k7, aux, peaks)
+            _track_peaks(k7, aux, record.peaks)
         while j < n_out and t_out0 + j * dt_out <= t_new * (1.0 + 1e-15):
             tj = t_out0 + j * dt_out
             theta = (tj - t) / h
             _dense(y, r2, r3, r4, r5, theta, yint)
-            _sample(tj, yint, p, minv, hk, hc, j, out_y, out_dy, out_aux, dy, aux, work)
+            _sample(tj, yint, model, j, record, dy, aux, work)
             if tj >= t_count0:
-                _track_peaks(dy, aux, peaks)
+                _track_peaks(dy, aux, record.peaks)
             j += 1
-        stats[STAT.ACCEPTED] += 1
+        counters[Counter.ACCEPTED] += 1
         t = t_new
+        crossing = False
         for i in range(ns):
             y[i] = ynew[i]
             k1[i] = k7[i]
@@ -752,40 +874,30 @@ def integrate_dopri5(
         if h_resume > 0.0:
             h_next = max(h_next, h_resume)
             h_resume = -1.0
-        h = min(h_next, h_max)
-    stats[STAT.T_STOP] = t
-    return 0
+        h = min(h_next, control.max_step_s)
+    counters[Counter.STOP_TIME_S] = t
+    return Status.OK
 
 
 @nb.njit(cache=True)
-def integrate_rk4(
-    y0,
-    t0,
-    p,
-    minv,
-    hk,
-    hc,
-    steps_per_sample,
-    t_out0,
-    dt_out,
-    out_y,
-    out_dy,
-    out_aux,
-    t_count0,
-    onset_times,
-    peaks,
-    stats,
-    deadline,
-):
-    """Classical fixed-step RK4 with step ``dt_out / steps_per_sample``.
+def integrate_rk4(y0, t0, model, steps_per_sample, deadline, record):
+    """Classical fixed-step RK4 with step ``record.sample_step_s / steps_per_sample``;
+    returns a :class:`Status`.
 
-    ``t_out0 - t0`` must be a whole number of samples. Used as a cross-check of the
-    adaptive solver (the thesis integrated with 1e-6 s steps, §3.3.3).
+    ``record.first_sample_s - t0`` must be a whole number of samples. A cross-check of
+    the adaptive solver (the thesis integrated with 1e-6 s steps, §3.3.3).
     """
+    p = model.parameters
+    minv = model.hand_inverse_mass
+    hk = model.hand_stiffness
+    hc = model.hand_damping
+    counters = record.counters
     ns = y0.shape[0]
-    n_out = out_y.shape[1]
+    n_out = record.states.shape[1]
+    dt_out = record.sample_step_s
+    t_count0 = record.count_from_s
     h = dt_out / steps_per_sample
-    n_lead = int(round((t_out0 - t0) / dt_out)) * steps_per_sample
+    n_lead = int(round((record.first_sample_s - t0) / dt_out)) * steps_per_sample
     n_total = n_lead + (n_out - 1) * steps_per_sample
     nhand = max(minv.shape[0], 1)
     work = np.empty(nhand)
@@ -801,15 +913,15 @@ def integrate_rk4(
     y = y0.copy()
     switches(y, p, sw_old)
     if n_lead == 0:
-        _sample(t0, y, p, minv, hk, hc, 0, out_y, out_dy, out_aux, dy, aux, work)
+        _sample(t0, y, model, 0, record, dy, aux, work)
     for step in range(n_total):
         t = t0 + step * h
         if deadline > 0.0 and (step & 65535) == 0 and _past(deadline):
-            stats[STAT.T_STOP] = t
-            return 5
+            counters[Counter.STOP_TIME_S] = t
+            return Status.WALL_TIME
         rhs(t, y, p, minv, hk, hc, k1, aux, work)
         if t >= t_count0:
-            _track_peaks(k1, aux, peaks)
+            _track_peaks(k1, aux, record.peaks)
         for i in range(ns):
             ytmp[i] = y[i] + 0.5 * h * k1[i]
         rhs(t + 0.5 * h, ytmp, p, minv, hk, hc, k2, aux, work)
@@ -821,115 +933,23 @@ def integrate_rk4(
         rhs(t + h, ytmp, p, minv, hk, hc, k4, aux, work)
         for i in range(ns):
             y[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
-        stats[STAT.RHS_CALLS] += 4
-        stats[STAT.ACCEPTED] += 1
+        counters[Counter.RHS_CALLS] += 4
+        counters[Counter.ACCEPTED] += 1
         t_new = t0 + (step + 1) * h
         for i in range(ns):
             if not (y[i] - y[i] == 0.0):
-                stats[STAT.T_STOP] = t_new
-                return 2
+                counters[Counter.STOP_TIME_S] = t_new
+                return Status.NOT_FINITE
         switches(y, p, sw_new)
         if t_new > t_count0:
-            _count_onsets(sw_old, sw_new, t_new, onset_times, stats)
+            _count_onsets(sw_old, sw_new, t_new, y, record)
         for k in range(N_SWITCHES):
             sw_old[k] = sw_new[k]
         done = step + 1 - n_lead
         if done >= 0 and done % steps_per_sample == 0:
-            _sample(
-                t_new,
-                y,
-                p,
-                minv,
-                hk,
-                hc,
-                done // steps_per_sample,
-                out_y,
-                out_dy,
-                out_aux,
-                dy,
-                aux,
-                work,
-            )
+            _sample(t_new, y, model, done // steps_per_sample, record, dy, aux, work)
             if aux[A.NONPHYSICAL] > 0.0:
-                stats[STAT.T_STOP] = t_new
-                return 1
-    stats[STAT.T_STOP] = t0 + n_total * h
-    return 0
-
-
-def n_states(n_hand: int) -> int:
-    """Length of the state vector for a hand-arm model with ``n_hand`` coordinates."""
-    return N_TOOL_STATES + 2 * n_hand
-
-
-# ------------------------------------------------------------------ packing
-def pack_parameters(
-    tool: ToolParameters,
-    workpiece: WorkpieceParameters,
-    hand: HandArmModel,
-    *,
-    handle_reference_m: float,
-    crank_phase_rad: float = 0.0,
-    piston_running: bool = True,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Flatten the model into kernel arrays.
-
-    Returns ``(params, hand_minv, hand_k, hand_c)``: the parameter vector indexed by
-    :class:`P`; the inverse hand mass matrix (n×n); and the hand stiffness and damping
-    matrices ((n+1)×(n+1), index 0 the handle), all C-contiguous float64.
-    """
-    p = np.zeros(P.SIZE)
-    p[P.OMEGA] = tool.crank_speed_rad_s
-    p[P.CRANK_PHASE] = crank_phase_rad
-    p[P.R] = tool.crank_radius_m
-    p[P.L_ROD] = tool.rod_length_m
-    p[P.A_UC] = tool.upper_chamber_area_m2
-    p[P.A_UH] = orifice_area_m2(tool)
-    p[P.D_UH] = tool.orifice_diameter_m
-    p[P.L_UH] = tool.orifice_position_m
-    p[P.L_SP_MIN] = tool.min_piston_striker_gap_m
-    p[P.L_SU] = tool.striker_upper_length_m
-    p[P.L_BS_MIN] = tool.min_bolt_striker_gap_m
-    p[P.L_BC_MIN] = tool.min_bolt_body_gap_m
-    p[P.L_TB_MIN] = tool.min_bit_bolt_gap_m
-    p[P.L_CBC_MAX] = tool.max_bushing_position_m
-    p[P.L_UCD] = tool.upper_disk_length_m
-    p[P.L_CB] = tool.bushing_length_m
-    p[P.F_S_MIN] = tool.spring_preload_n
-    p[P.K_S] = tool.spring_rate_n_per_m
-    p[P.M_C] = tool.mass_body_kg + hand.contact_mass_kg
-    p[P.M_S] = tool.mass_striker_kg
-    p[P.M_B] = tool.mass_bolt_kg
-    p[P.M_T] = tool.mass_bit_kg
-    p[P.C_FS] = tool.striker_friction_ns_per_m
-    p[P.C_FT] = tool.bit_friction_ns_per_m
-    p[P.K_SB] = tool.striker_bolt_stiffness_n_per_m
-    p[P.C_SB] = tool.striker_bolt_damping_ns_per_m
-    p[P.K_BT] = tool.bolt_bit_stiffness_n_per_m
-    p[P.C_BT] = tool.bolt_bit_damping_ns_per_m
-    p[P.K_CB] = tool.bolt_body_stiffness_n_per_m
-    p[P.C_CB] = tool.bolt_body_damping_ns_per_m
-    p[P.P_A] = tool.atmospheric_pressure_pa
-    p[P.RHO_A] = tool.atmospheric_density_kg_m3
-    p[P.GAMMA] = tool.heat_capacity_ratio
-    p[P.G] = tool.gravity_m_s2
-    p[P.CHOKED] = float(tool.choked_flow)
-    p[P.CLIP] = float(tool.clip_contact_forces)
-    p[P.LEAK_AREA] = tool.leak_area_m2
-    p[P.K_E] = workpiece.elastic_stiffness_n_per_m
-    p[P.K_P] = workpiece.plastic_stiffness_n_per_m
-    p[P.C_P] = workpiece.plastic_damping_ns_per_m
-    p[P.TIP_SEPARATION] = float(workpiece.tip_separation)
-    p[P.F_PUSH] = hand.push_n
-    p[P.BODY_MASS_ONLY] = tool.mass_body_kg
-    p[P.HANDLE_REF] = handle_reference_m
-    p[P.PISTON_RUNNING] = float(piston_running)
-    n = len(hand.coordinate_names)
-    p[P.N_HAND] = n
-    if n:
-        minv = np.ascontiguousarray(np.linalg.inv(hand.mass_matrix), dtype=np.float64)
-    else:
-        minv = np.zeros((0, 0))
-    k = np.ascontiguousarray(hand.stiffness_matrix, dtype=np.float64).reshape(n + 1, n + 1)
-    c = np.ascontiguousarray(hand.damping_matrix, dtype=np.float64).reshape(n + 1, n + 1)
-    return p, minv, k, c
+                counters[Counter.STOP_TIME_S] = t_new
+                return Status.NONPHYSICAL
+    counters[Counter.STOP_TIME_S] = t0 + n_total * h
+    return Status.OK

@@ -13,9 +13,13 @@ Wang (2014), §1.2 (Eq. 1.1 and the A(8) discussion).
 
 from __future__ import annotations
 
+import math
+from dataclasses import dataclass
+
 import numpy as np
 
 from hammerstudy.metrics.signal import _require_non_negative, _require_positive_array
+from hammerstudy.models.validation import check_declared, declared
 
 __all__ = [
     "REFERENCE_DURATION_H",
@@ -27,6 +31,10 @@ __all__ = [
     "time_to_action_value_h",
     "time_to_limit_value_h",
     "years_to_10pct_blanching",
+    "ExposureSettings",
+    "EXPOSURE_METRICS",
+    "exposure_metrics",
+    "exposure_verdict",
 ]
 
 REFERENCE_DURATION_H = 8.0
@@ -162,7 +170,7 @@ def years_to_10pct_blanching(a8):
     """Group mean exposure [years] to 10 % prevalence of finger blanching.
 
     ISO 5349-1, Annex C, Eq. (C.1): ``D_y = 31.8 · A(8)^-1.06``, with A(8) in m/s²
-    (7 m/s² gives 3.99 years). An empirical group relation, not a prediction for
+    (7 m/s² gives 4.04 years). An empirical group relation, not a prediction for
     an individual.
 
     Parameters
@@ -177,3 +185,70 @@ def years_to_10pct_blanching(a8):
     """
     exposure = _require_positive_array(a8, "a8")
     return _as_output(31.8 * exposure**-1.06)
+
+
+@dataclass(frozen=True)
+class ExposureSettings:
+    """The operator's daily use of the tool (config group ``exposure``)."""
+
+    daily_hours: float = declared("daily exposure time of the operator", unit="h",
+                                  source="ISO 5349-1 Eq. (2)", low=0.0, high=24.0,
+                                  open_low=True)
+
+    def __post_init__(self) -> None:
+        check_declared(self, "exposure")
+
+
+#: The exposure metrics every run reports, from its weighted handle r.m.s.
+EXPOSURE_METRICS = (
+    "a8_m_s2",
+    "time_to_action_value_h",
+    "time_to_limit_value_h",
+    "years_to_10pct_blanching",
+)
+
+
+def exposure_metrics(a_hw_m_s2: float, settings: ExposureSettings) -> dict[str, float]:
+    """A(8) at ``settings.daily_hours`` and the times and years that follow from it.
+
+    ``a_hw_m_s2`` is the weighted r.m.s. of the one modelled axis, so ``a_hv = a_hw``
+    (ISO 5349-1 Eq. 1). A tool that does not vibrate never reaches either EU value:
+    its times and years are infinite.
+    """
+    a_hv = float(a_hw_m_s2)
+    if not a_hv > 0.0:
+        return {"a8_m_s2": 0.0, "time_to_action_value_h": math.inf,
+                "time_to_limit_value_h": math.inf, "years_to_10pct_blanching": math.inf}
+    a8 = daily_exposure_a8(a_hv, settings.daily_hours)
+    return {
+        "a8_m_s2": a8,
+        "time_to_action_value_h": time_to_action_value_h(a_hv),
+        "time_to_limit_value_h": time_to_limit_value_h(a_hv),
+        "years_to_10pct_blanching": years_to_10pct_blanching(a8),
+    }
+
+
+def exposure_verdict(metrics: dict[str, float], daily_hours: float) -> str:
+    """One line: ``"A(8) at 4 h: 5.2 m/s² — above the EU limit value; limit reached
+    after 3.7 h"``."""
+    a8 = metrics["a8_m_s2"]
+    hours = f"{daily_hours:g} h"
+    action, limit = metrics["time_to_action_value_h"], metrics["time_to_limit_value_h"]
+    if a8 > EU_LIMIT_VALUE_M_S2:
+        where = f"above the EU limit value; limit reached after {_hours(limit)}"
+    elif a8 > EU_ACTION_VALUE_M_S2:
+        where = (f"above the EU action value, below the limit value; action value reached "
+                 f"after {_hours(action)}, limit after {_hours(limit)}")
+    else:
+        where = f"below the EU action value; action value reached after {_hours(action)}"
+    return f"A(8) at {hours}: {a8:.2f} m/s² — {where}"
+
+
+def _hours(value: float) -> str:
+    if not math.isfinite(value):
+        return "never"
+    if value >= 24.0:
+        return "more than 24 h"
+    if value < 1.0:
+        return f"{60.0 * value:.0f} min"
+    return f"{value:.1f} h"

@@ -1,9 +1,10 @@
 """The electro-pneumatic chipping hammer (BOSCH 11313 EVS) of Wang (2014), Chapter 3.
 
-Pure physics: frozen parameter dataclasses (values come from ``conf/tool`` and
-``conf/workpiece``; nothing here holds a default number), their validation, the
-static equilibrium the simulation starts from, and the packing of everything into
-the flat float64 arrays that the compiled kernel (:mod:`hammerstudy.kernel`) takes.
+Pure physics: frozen parameter dataclasses, each field declared once with its unit,
+range and source (the values come from ``hammerstudy/conf/tool`` and
+``hammerstudy/conf/workpiece``; nothing here holds a default number), and the static
+equilibrium the simulation starts from. The compiled kernel
+(:mod:`hammerstudy.kernel`) packs these declarations into its flat arrays.
 
 Conventions (Wang 2014, §3.3.1): SI units, displacements positive **downward**,
 origin at the crank centre, which moves with the tool body. ``z_C`` is the body's
@@ -14,9 +15,9 @@ absolute position; piston, striker, bolt and bit positions relative to the body 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 
-from .validation import check_range
+from .validation import check_declared, declared, non_negative, positive
 
 __all__ = [
     "ToolParameters",
@@ -28,92 +29,116 @@ __all__ = [
 ]
 
 
-def _check(name: str, value: float, low: float | None, high: float | None, *, open_low=True,
-           unit: str = "") -> None:
-    check_range(name, value, low=low, high=high, open_low=open_low, open_high=True, unit=unit)
-
-
 @dataclass(frozen=True)
 class ToolParameters:
     """Chipping-hammer parameters, Wang (2014) Appendix and Table 3.4.
 
+    Every field is declared once, with its unit, range, thesis symbol and source and
+    the kernel entry it fills; the values are in ``hammerstudy/conf/tool/*.yaml``.
     Lengths [m], masses [kg], forces [N], stiffnesses [N/m], dampings [N s/m],
-    pressures [Pa]. Field names match ``conf/tool/*.yaml``.
+    pressures [Pa]. See ``docs/model.md`` for the equations each enters.
     """
 
-    speed_bpm: float
-    min_speed_bpm: float
-    max_speed_bpm: float
-    allow_speed_outside_range: bool
-    crank_radius_m: float
-    rod_length_m: float
-    upper_chamber_area_m2: float
-    orifice_count: int
-    orifice_diameter_m: float
-    orifice_position_m: float
-    min_piston_striker_gap_m: float
-    striker_upper_length_m: float
-    min_bolt_striker_gap_m: float
-    min_bolt_body_gap_m: float
-    min_bit_bolt_gap_m: float
-    max_bushing_position_m: float
-    upper_disk_length_m: float
-    bushing_length_m: float
-    spring_preload_n: float
-    spring_rate_n_per_m: float
-    mass_body_kg: float
-    mass_striker_kg: float
-    mass_bolt_kg: float
-    mass_bit_kg: float
-    striker_friction_ns_per_m: float
-    bit_friction_ns_per_m: float
-    striker_bolt_stiffness_n_per_m: float
-    striker_bolt_damping_ns_per_m: float
-    bolt_bit_stiffness_n_per_m: float
-    bolt_bit_damping_ns_per_m: float
-    bolt_body_stiffness_n_per_m: float
-    bolt_body_damping_ns_per_m: float
-    atmospheric_pressure_pa: float
-    atmospheric_density_kg_m3: float
-    heat_capacity_ratio: float
-    gravity_m_s2: float
-    choked_flow: bool
-    clip_contact_forces: bool
-    leak_area_m2: float
+    speed_bpm: float = positive("blow rate (crank speed)", "bpm", symbol="n",
+                                source="§3.2, §4.5.2")
+    min_speed_bpm: float = positive("slowest speed setting of the tool", "bpm",
+                                    source="§3.2")
+    max_speed_bpm: float = positive("fastest speed setting of the tool", "bpm",
+                                    source="§3.2")
+    allow_speed_outside_range: bool = declared(
+        "run speeds outside the tool's min/max speed settings")
+    crank_radius_m: float = positive("crank radius", "m", symbol="r", source="Eq. 3.1",
+                                     kernel="R")
+    rod_length_m: float = positive("connecting-rod length", "m", symbol="l_rod",
+                                   source="Eq. 3.1", kernel="L_ROD")
+    upper_chamber_area_m2: float = positive("upper-chamber cross-section", "m^2",
+                                            symbol="A_UC", source="Eqs. 3.14-3.18",
+                                            kernel="A_UC")
+    orifice_count: int = declared("number of upper orifices", symbol="n_UH",
+                                  source="Appendix (A_UH = 4 pi D_UH^2/4)", low=1, high=64)
+    orifice_diameter_m: float = positive("upper orifice diameter", "m", symbol="D_UH",
+                                         source="Eqs. 3.4-3.13", kernel="D_UH")
+    orifice_position_m: float = positive("orifice centre below the crank centre", "m",
+                                         symbol="L_UH", source="Eqs. 3.4-3.13",
+                                         kernel="L_UH")
+    min_piston_striker_gap_m: float = positive(
+        "piston-striker distance at zero chamber length", "m", symbol="(L_SP)min",
+        source="Eq. 3.14", kernel="L_SP_MIN")
+    striker_upper_length_m: float = positive(
+        "striker reference point to its upper edge", "m", symbol="L_SU",
+        source="Eqs. 3.4-3.7", kernel="L_SU")
+    min_bolt_striker_gap_m: float = positive(
+        "striker-bolt distance at contact", "m", symbol="(L_BS)min", source="Eqs. 3.39, 3.42",
+        kernel="L_BS_MIN")
+    min_bolt_body_gap_m: float = positive(
+        "bolt position at bolt-body contact", "m", symbol="(L_BC)min", source="Eqs. 3.27, 3.41, 3.44",
+        kernel="L_BC_MIN")
+    min_bit_bolt_gap_m: float = positive(
+        "bolt-bit distance at contact", "m", symbol="(L_TB)min", source="Eqs. 3.27, 3.40, 3.43",
+        kernel="L_TB_MIN")
+    max_bushing_position_m: float = positive(
+        "control-bushing seat (lower control disk)", "m", symbol="(L_CBC)max",
+        source="Eqs. 3.3, 3.21", kernel="L_CBC_MAX")
+    upper_disk_length_m: float = positive(
+        "upper control disk: bolt to bushing", "m", symbol="L_UCD",
+        source="Eq. 3.3 (not in thesis, docs/model.md#values-the-thesis-does-not-give)",
+        kernel="L_UCD")
+    bushing_length_m: float = positive(
+        "control-bushing length", "m", symbol="L_CB",
+        source="Eqs. 3.5, 3.9, 3.11, 3.13 (not in thesis, docs/model.md#values-the-thesis-does-not-give)",
+        kernel="L_CB")
+    spring_preload_n: float = non_negative("control-spring preload", "N", symbol="(F_S)min",
+                                           source="Eq. 3.21", kernel="F_S_MIN")
+    spring_rate_n_per_m: float = non_negative(
+        "control-spring rate", "N/m", symbol="k_S",
+        source="Eq. 3.21 (not in thesis, docs/model.md#values-the-thesis-does-not-give)",
+        kernel="K_S")
+    mass_body_kg: float = positive("tool-body mass", "kg", symbol="M_C", source="Eq. 3.18")
+    mass_striker_kg: float = positive("striker mass", "kg", symbol="M_S", source="Eq. 3.24",
+                                      kernel="M_S")
+    mass_bolt_kg: float = positive("impact-bolt mass", "kg", symbol="M_B", source="Eq. 3.25",
+                                   kernel="M_B")
+    mass_bit_kg: float = positive("tool-bit mass", "kg", symbol="M_T", source="Eq. 3.26",
+                                  kernel="M_T")
+    striker_friction_ns_per_m: float = non_negative(
+        "striker viscous friction", "N s/m", symbol="c_FS", source="Eq. 3.22", kernel="C_FS")
+    bit_friction_ns_per_m: float = non_negative(
+        "tool-bit viscous friction", "N s/m", symbol="c_FT", source="Eq. 3.23", kernel="C_FT")
+    striker_bolt_stiffness_n_per_m: float = positive(
+        "striker-bolt contact stiffness", "N/m", symbol="K_SB", source="Table 3.4",
+        kernel="K_SB")
+    striker_bolt_damping_ns_per_m: float = non_negative(
+        "striker-bolt contact damping", "N s/m", symbol="C_SB", source="Table 3.4",
+        kernel="C_SB")
+    bolt_bit_stiffness_n_per_m: float = positive(
+        "bolt-bit contact stiffness", "N/m", symbol="K_BT", source="Table 3.4", kernel="K_BT")
+    bolt_bit_damping_ns_per_m: float = non_negative(
+        "bolt-bit contact damping", "N s/m", symbol="C_BT", source="Table 3.4", kernel="C_BT")
+    bolt_body_stiffness_n_per_m: float = positive(
+        "bolt-body contact stiffness", "N/m", symbol="K_CB", source="Table 3.4",
+        kernel="K_CB")
+    bolt_body_damping_ns_per_m: float = non_negative(
+        "bolt-body contact damping", "N s/m", symbol="C_CB", source="Table 3.4",
+        kernel="C_CB")
+    atmospheric_pressure_pa: float = positive("atmospheric pressure", "Pa", symbol="P_a",
+                                              source="Appendix", kernel="P_A")
+    atmospheric_density_kg_m3: float = positive("atmospheric air density", "kg/m^3",
+                                                symbol="rho_a", source="Appendix",
+                                                kernel="RHO_A")
+    heat_capacity_ratio: float = declared("heat-capacity ratio of air", symbol="gamma",
+                                          source="Appendix", low=1.0, high=5.0 / 3.0,
+                                          open_low=True, kernel="GAMMA")
+    gravity_m_s2: float = non_negative("gravitational acceleration", "m/s^2", symbol="g",
+                                       source="Appendix", kernel="G")
+    choked_flow: bool = declared("sonic limit on the orifice and leak flow",
+                                 source="beyond the thesis", kernel="CHOKED")
+    clip_contact_forces: bool = declared("contact forces never tensile",
+                                         source="beyond the thesis", kernel="CLIP")
+    leak_area_m2: float = non_negative("always-open seal leak of the upper chamber", "m^2",
+                                       source="beyond the thesis", kernel="LEAK_AREA")
 
     def __post_init__(self) -> None:
-        positive = [
-            f.name
-            for f in fields(self)
-            if f.name.endswith(("_kg", "_m", "_m2", "_kg_m3", "_pa", "bpm"))
-            and not f.name.endswith("_per_m")
-            and f.name != "leak_area_m2"
-        ]
-        for name in positive:
-            _check(f"tool.{name}", float(getattr(self, name)), 0.0, None)
-        for name in (
-            "spring_preload_n",
-            "spring_rate_n_per_m",
-            "striker_friction_ns_per_m",
-            "bit_friction_ns_per_m",
-            "striker_bolt_damping_ns_per_m",
-            "bolt_bit_damping_ns_per_m",
-            "bolt_body_damping_ns_per_m",
-            "leak_area_m2",
-            "gravity_m_s2",
-        ):
-            _check(f"tool.{name}", float(getattr(self, name)), 0.0, None, open_low=False)
-        for name in (
-            "striker_bolt_stiffness_n_per_m",
-            "bolt_bit_stiffness_n_per_m",
-            "bolt_body_stiffness_n_per_m",
-        ):
-            _check(f"tool.{name}", float(getattr(self, name)), 0.0, None)
-        if self.orifice_count < 1:
-            raise ValueError(
-                f"tool.orifice_count = {self.orifice_count} is out of range: must be >= 1"
-            )
-        _check("tool.heat_capacity_ratio", self.heat_capacity_ratio, 1.0, 5.0 / 3.0 + 1e-12)
+        check_declared(self, "tool")
         if self.min_speed_bpm > self.max_speed_bpm:
             raise ValueError(
                 f"tool.min_speed_bpm = {self.min_speed_bpm:g} must not exceed "
@@ -158,18 +183,21 @@ class WorkpieceParameters:
     the thesis's own suggested extension); the thesis keeps it in contact.
     """
 
-    elastic_stiffness_n_per_m: float
-    plastic_stiffness_n_per_m: float
-    plastic_damping_ns_per_m: float
-    tip_separation: bool
+    elastic_stiffness_n_per_m: float = positive("elastic-zone stiffness", "N/m",
+                                                symbol="K_E", source="Table 3.1, Eq. 3.27",
+                                                kernel="K_E")
+    plastic_stiffness_n_per_m: float = positive("plastic-zone stiffness", "N/m",
+                                                symbol="K_P", source="Table 3.1, Eq. 3.28",
+                                                kernel="K_P")
+    plastic_damping_ns_per_m: float = positive("plastic-zone damping", "N s/m",
+                                               symbol="C_P", source="Table 3.1, Eq. 3.28",
+                                               kernel="C_P")
+    tip_separation: bool = declared("the tool tip may leave the workpiece",
+                                    source="beyond the thesis (§5 suggestion)",
+                                    kernel="TIP_SEPARATION")
 
     def __post_init__(self) -> None:
-        for f in (
-            "elastic_stiffness_n_per_m",
-            "plastic_stiffness_n_per_m",
-            "plastic_damping_ns_per_m",
-        ):
-            _check(f"workpiece.{f}", float(getattr(self, f)), 0.0, None)
+        check_declared(self, "workpiece")
 
 
 def orifice_area_m2(tool: ToolParameters) -> float:

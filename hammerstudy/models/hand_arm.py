@@ -5,7 +5,7 @@ Reynolds & Soedel (1972, Table 2.4), the four-DOF model of ISO 10068:1998 (Table
 the six-DOF bent-arm model of Adewusi (2009, Eqs. 2.1-2.9, Table 2.2) and the same
 model with the air-bladder glove of Dong et al. (2009, Eqs. 2.10-2.18, Table 2.1).
 
-Conventions (see ``shared/MODEL.md`` section 1):
+Conventions (see ``docs/model.md``, "Hand-arm models"):
 
 * SI units; translational coordinates in [m], rotations in [rad], positive downward
   (toward the workpiece). All equations are deviations from static equilibrium.
@@ -13,7 +13,7 @@ Conventions (see ``shared/MODEL.md`` section 1):
   vector ``v`` over ``[z_c, q_1 .. q_n]`` (handle displacement first, then the
   internal coordinates) gives its stretch ``v . x``; the potential energy is
   ``V = 1/2 sum k (v . x)^2`` and the dissipation function ``D = 1/2 sum c (v . xdot)^2``
-  (MODEL.md section 1), so Lagrange's equations give the symmetric matrices
+  (docs/model.md), so Lagrange's equations give the symmetric matrices
   ``K = sum k v v^T`` and ``C = sum c v v^T`` of shape (n+1, n+1).
 * The hand obeys ``M qddot + C[1:, :] . [zdot_c, qdot] + K[1:, :] . [z_c, q] = 0`` and
   its dynamic force on the handle (F_dh, Eqs. 2.7-2.9 and 2.16-2.18) is
@@ -25,13 +25,13 @@ This module is pure physics: numpy and scipy only.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable, Sequence
-from dataclasses import dataclass, field, fields
+from collections.abc import Sequence
+from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.linalg
 
-from .validation import check_range
+from .validation import check_declared, declared, non_negative, positive
 
 __all__ = [
     "RigidParameters",
@@ -42,81 +42,62 @@ __all__ = [
     "HandleCoupling",
     "SpringDamper",
     "HandArmModel",
+    "HandArmParameters",
+    "HAND_ARM_KINDS",
+    "hand_arm_kind",
     "build_hand_arm",
 ]
 
 
-# --------------------------------------------------------------------------- validation
-_check_range = check_range
-
-
-def _check_hand_forces(params: object) -> None:
-    _check_range("push_n", params.push_n, low=0.0, open_low=False, high=300.0, unit="N")
-    _check_range("grip_n", params.grip_n, low=0.0, open_low=False, high=300.0, unit="N")
-
-
-def _check_fields_by_suffix(params: object) -> None:
-    """Masses, inertias, lengths and stiffnesses > 0; dampings >= 0 (by field unit suffix)."""
-    for f in fields(params):
-        if f.name in ("push_n", "grip_n"):
-            continue
-        value = getattr(params, f.name)
-        unit = _unit_of(f.name)
-        non_negative = "damping" in f.name
-        _check_range(f.name, value, low=0.0, open_low=not non_negative, unit=unit)
-
-
-_SUFFIX_UNITS = {
-    "_kg_m2": "kg m^2",
-    "_kg": "kg",
-    "_nms_per_rad": "N m s/rad",
-    "_nm_per_rad": "N m/rad",
-    "_ns_per_m": "N s/m",
-    "_n_per_m": "N/m",
-    "_m": "m",
-}
-
-
-def _unit_of(name: str) -> str:
-    for suffix, unit in _SUFFIX_UNITS.items():
-        if name.endswith(suffix):
-            return unit
-    return ""
-
-
 # --------------------------------------------------------------------------- parameters
+def _push():
+    return declared("net static push force on the handle", unit="N", symbol="F_push",
+                    source="Eq. 3.19, Table 2.2", low=0.0, high=300.0)
+
+
+def _grip():
+    return declared("grip force", unit="N", symbol="F_grip",
+                    source="Eqs. 2.19-2.20 (ISO 15230)", low=0.0, high=300.0)
+
+
+def _mass(description: str, symbol: str, source: str = "Table 2.2"):
+    return positive(description, "kg", symbol=symbol, source=source)
+
+
+def _stiffness(description: str, symbol: str, unit: str = "N/m", source: str = "Table 2.2"):
+    return positive(description, unit, symbol=symbol, source=source)
+
+
+def _damping(description: str, symbol: str, unit: str = "N s/m", source: str = "Table 2.2"):
+    return non_negative(description, unit, symbol=symbol, source=source)
+
+
 @dataclass(frozen=True)
 class RigidParameters:
-    """No hand-arm dynamics: only the static hand forces (``hav=none``).
+    """No hand-arm dynamics: only the static hand forces (``hav=none``)."""
 
-    push_n : net static push force on the handle [N]
-    grip_n : grip force [N] (ISO 15230; Wang (2014) Eqs. 2.19-2.20)
-    """
-
-    push_n: float
-    grip_n: float = 0.0
+    push_n: float = _push()
+    grip_n: float = _grip()
 
     def __post_init__(self) -> None:
-        _check_hand_forces(self)
+        check_declared(self, "hav")
 
 
 @dataclass(frozen=True)
 class OneDofParameters:
     """Reynolds & Soedel (1972) single-DOF model, Wang (2014) Table 2.4, Fig. 2.6a.
 
-    The contact mass ``mass_kg`` [kg] moves with the handle and is tied to ground by
-    ``stiffness_n_per_m`` [N/m] and ``damping_ns_per_m`` [N s/m].
+    The contact mass moves with the handle and is tied to ground by a spring-damper.
     """
 
-    push_n: float
-    grip_n: float
-    mass_kg: float
-    stiffness_n_per_m: float
-    damping_ns_per_m: float
+    push_n: float = _push()
+    grip_n: float = _grip()
+    mass_kg: float = _mass("contact mass", "m1", "Table 2.4")
+    stiffness_n_per_m: float = _stiffness("hand stiffness to ground", "k1", source="Table 2.4")
+    damping_ns_per_m: float = _damping("hand damping to ground", "c1", source="Table 2.4")
 
     def __post_init__(self) -> None:
-        _check_hand_forces(self)
-        _check_fields_by_suffix(self)
+        check_declared(self, "hav")
 
 
 @dataclass(frozen=True)
@@ -125,119 +106,117 @@ class SerialChainParameters:
 
     ``masses_kg[0]`` (m1) moves with the handle; spring-damper ``i`` joins mass ``i`` to
     mass ``i+1`` and the last one joins the last mass to ground:
-    handle = m1 -k1,c1- m2 -k2,c2- m3 -k3,c3- m4 -k4,c4- ground.
-
-    masses_kg : [kg]; stiffnesses_n_per_m : [N/m]; dampings_ns_per_m : [N s/m]
-    (equal lengths, at least one element).
+    handle = m1 -k1,c1- m2 -k2,c2- m3 -k3,c3- m4 -k4,c4- ground (equal lengths, at
+    least one element).
     """
 
-    push_n: float
-    grip_n: float
-    masses_kg: tuple[float, ...]
-    stiffnesses_n_per_m: tuple[float, ...]
-    dampings_ns_per_m: tuple[float, ...]
+    push_n: float = _push()
+    grip_n: float = _grip()
+    masses_kg: tuple[float, ...] = _mass("masses from the handle inward", "m1..m4",
+                                         "Table 2.5")
+    stiffnesses_n_per_m: tuple[float, ...] = _stiffness(
+        "springs from the handle side to ground", "k1..k4", source="Table 2.5")
+    dampings_ns_per_m: tuple[float, ...] = _damping(
+        "dampers from the handle side to ground", "c1..c4", source="Table 2.5")
 
     def __post_init__(self) -> None:
-        _check_hand_forces(self)
-        for name in ("masses_kg", "stiffnesses_n_per_m", "dampings_ns_per_m"):
-            values = getattr(self, name)
-            if isinstance(values, str) or not isinstance(values, Iterable):
-                raise ValueError(f"{name} = {values!r} must be a sequence of numbers")
-            object.__setattr__(self, name, tuple(float(v) for v in values))
+        check_declared(self, "hav")
         n = len(self.masses_kg)
         if n == 0:
-            raise ValueError("masses_kg = () is out of range: must have at least one mass")
+            raise ValueError("hav.masses_kg = [] is out of range: must have at least one mass")
         for name in ("stiffnesses_n_per_m", "dampings_ns_per_m"):
             if len(getattr(self, name)) != n:
                 raise ValueError(
-                    f"{name} has {len(getattr(self, name))} values: must have one per mass "
-                    f"({n}, like masses_kg)"
+                    f"hav.{name} has {len(getattr(self, name))} values: must have one per "
+                    f"mass ({n}, like hav.masses_kg)"
                 )
-        for i in range(n):
-            _check_range(f"masses_kg[{i}]", self.masses_kg[i], unit="kg")
-            _check_range(f"stiffnesses_n_per_m[{i}]", self.stiffnesses_n_per_m[i], unit="N/m")
-            _check_range(
-                f"dampings_ns_per_m[{i}]", self.dampings_ns_per_m[i], open_low=False, unit="N s/m"
-            )
 
 
 @dataclass(frozen=True)
 class BentArmParameters:
     """Adewusi (2009) six-DOF bent-arm model, Wang (2014) Eqs. 2.1-2.9, Table 2.2.
 
-    Thesis symbols: m_tf, m_f, m_tp, m_p, m_fa, m_ua, m_b [kg]; J_ua, J_b [kg m^2];
-    l_ue, l_us, h [m]; c1, c2, c3, cw, ce, cs [N s/m]; Ce, Cs, Cb [N m s/rad];
-    k1, k2, k3, kw, ke, ks [N/m]; Ke, Ks, Kb [N m/rad]. ``trunk_mass_kg`` (m_b) enters
-    the model only through ``trunk_inertia_kg_m2`` (J_b about the pelvic joint).
+    ``trunk_mass_kg`` (m_b) enters the model only through ``trunk_inertia_kg_m2``
+    (J_b about the pelvic joint). J_ua: Table 2.2 prints 0.061 kg m^2, the natural
+    frequencies of Table 2.3 need 0.0061 (docs/model.md#the-j_ua-erratum).
     """
 
-    push_n: float
-    grip_n: float
-    finger_tissue_mass_kg: float  # m_tf
-    finger_mass_kg: float  # m_f
-    palm_tissue_mass_kg: float  # m_tp
-    palm_mass_kg: float  # m_p
-    forearm_mass_kg: float  # m_fa
-    upper_arm_mass_kg: float  # m_ua
-    trunk_mass_kg: float  # m_b
-    upper_arm_inertia_kg_m2: float  # J_ua
-    trunk_inertia_kg_m2: float  # J_b
-    elbow_lever_m: float  # l_ue
-    shoulder_lever_m: float  # l_us
-    trunk_height_m: float  # h
-    finger_tissue_damping_ns_per_m: float  # c1
-    palm_tissue_damping_ns_per_m: float  # c2
-    finger_palm_damping_ns_per_m: float  # c3
-    wrist_damping_ns_per_m: float  # cw
-    elbow_damping_ns_per_m: float  # ce
-    shoulder_damping_ns_per_m: float  # cs
-    elbow_rotational_damping_nms_per_rad: float  # Ce
-    shoulder_rotational_damping_nms_per_rad: float  # Cs
-    trunk_rotational_damping_nms_per_rad: float  # Cb
-    finger_tissue_stiffness_n_per_m: float  # k1
-    palm_tissue_stiffness_n_per_m: float  # k2
-    finger_palm_stiffness_n_per_m: float  # k3
-    wrist_stiffness_n_per_m: float  # kw
-    elbow_stiffness_n_per_m: float  # ke
-    shoulder_stiffness_n_per_m: float  # ks
-    elbow_rotational_stiffness_nm_per_rad: float  # Ke
-    shoulder_rotational_stiffness_nm_per_rad: float  # Ks
-    trunk_rotational_stiffness_nm_per_rad: float  # Kb
+    push_n: float = _push()
+    grip_n: float = _grip()
+    finger_tissue_mass_kg: float = _mass("finger tissue mass (moves with the handle)", "m_tf")
+    finger_mass_kg: float = _mass("finger mass", "m_f")
+    palm_tissue_mass_kg: float = _mass("palm tissue mass (moves with the handle)", "m_tp")
+    palm_mass_kg: float = _mass("palm-wrist mass", "m_p")
+    forearm_mass_kg: float = _mass("forearm mass", "m_fa")
+    upper_arm_mass_kg: float = _mass("upper-arm mass", "m_ua")
+    trunk_mass_kg: float = _mass("trunk mass", "m_b")
+    upper_arm_inertia_kg_m2: float = positive("upper-arm moment of inertia", "kg m^2",
+                                              symbol="J_ua", source="Table 2.2 (erratum)")
+    trunk_inertia_kg_m2: float = positive("trunk moment of inertia", "kg m^2", symbol="J_b",
+                                          source="Table 2.2")
+    elbow_lever_m: float = positive("elbow lever of the upper arm", "m", symbol="l_ue",
+                                    source="Table 2.2")
+    shoulder_lever_m: float = positive("shoulder lever of the upper arm", "m",
+                                       symbol="l_us", source="Table 2.2")
+    trunk_height_m: float = positive("shoulder height above the pelvic joint", "m",
+                                     symbol="h", source="Table 2.2")
+    finger_tissue_damping_ns_per_m: float = _damping("finger tissue damping", "c1")
+    palm_tissue_damping_ns_per_m: float = _damping("palm tissue damping", "c2")
+    finger_palm_damping_ns_per_m: float = _damping("finger-palm damping", "c3")
+    wrist_damping_ns_per_m: float = _damping("wrist damping", "cw")
+    elbow_damping_ns_per_m: float = _damping("elbow damping", "ce")
+    shoulder_damping_ns_per_m: float = _damping("shoulder damping", "cs")
+    elbow_rotational_damping_nms_per_rad: float = _damping(
+        "elbow rotational damping", "Ce", "N m s/rad")
+    shoulder_rotational_damping_nms_per_rad: float = _damping(
+        "shoulder rotational damping", "Cs", "N m s/rad")
+    trunk_rotational_damping_nms_per_rad: float = _damping(
+        "trunk rotational damping", "Cb", "N m s/rad")
+    finger_tissue_stiffness_n_per_m: float = _stiffness("finger tissue stiffness", "k1")
+    palm_tissue_stiffness_n_per_m: float = _stiffness("palm tissue stiffness", "k2")
+    finger_palm_stiffness_n_per_m: float = _stiffness("finger-palm stiffness", "k3")
+    wrist_stiffness_n_per_m: float = _stiffness("wrist stiffness", "kw")
+    elbow_stiffness_n_per_m: float = _stiffness("elbow stiffness", "ke")
+    shoulder_stiffness_n_per_m: float = _stiffness("shoulder stiffness", "ks")
+    elbow_rotational_stiffness_nm_per_rad: float = _stiffness(
+        "elbow rotational stiffness", "Ke", "N m/rad")
+    shoulder_rotational_stiffness_nm_per_rad: float = _stiffness(
+        "shoulder rotational stiffness", "Ks", "N m/rad")
+    trunk_rotational_stiffness_nm_per_rad: float = _stiffness(
+        "trunk rotational stiffness", "Kb", "N m/rad")
 
     def __post_init__(self) -> None:
-        _check_hand_forces(self)
-        _check_fields_by_suffix(self)
+        check_declared(self, "hav")
 
 
 @dataclass(frozen=True)
 class GloveParameters:
     """Air-bladder anti-vibration glove, Dong et al. (2009); Wang (2014) Table 2.1.
 
-    finger_mass_kg, palm_mass_kg : glove masses m_g1, m_g2 [kg] (>= 0)
-    finger_stiffness_n_per_m, palm_stiffness_n_per_m : k_g1, k_g2 [N/m] (> 0)
-    finger_damping_ns_per_m, palm_damping_ns_per_m : c_g1, c_g2 [N s/m] (>= 0)
-
     The bare hand is ``glove=None`` in :func:`build_hand_arm`, not a zero glove.
     """
 
-    finger_mass_kg: float
-    finger_stiffness_n_per_m: float
-    finger_damping_ns_per_m: float
-    palm_mass_kg: float
-    palm_stiffness_n_per_m: float
-    palm_damping_ns_per_m: float
+    finger_mass_kg: float = non_negative("finger-side glove mass", "kg", symbol="m_g1",
+                                         source="Table 2.1")
+    finger_stiffness_n_per_m: float = _stiffness("finger-side glove stiffness", "k_g1",
+                                                 source="Table 2.1")
+    finger_damping_ns_per_m: float = _damping("finger-side glove damping", "c_g1",
+                                              source="Table 2.1")
+    palm_mass_kg: float = non_negative("palm-side glove mass", "kg", symbol="m_g2",
+                                       source="Table 2.1")
+    palm_stiffness_n_per_m: float = _stiffness("palm-side glove stiffness", "k_g2",
+                                               source="Table 2.1")
+    palm_damping_ns_per_m: float = _damping("palm-side glove damping", "c_g2",
+                                            source="Table 2.1")
 
     def __post_init__(self) -> None:
-        for f in fields(self):
-            value = getattr(self, f.name)
-            positive = "stiffness" in f.name
-            _check_range(f.name, value, low=0.0, open_low=positive, unit=_unit_of(f.name))
+        check_declared(self, "glove")
 
 
 # --------------------------------------------------------------------------- elements
 @dataclass(frozen=True, eq=False)
 class SpringDamper:
-    """One linear spring-damper element (an entry of V and D, MODEL.md section 1).
+    """One linear spring-damper element (an entry of V and D, docs/model.md).
 
     name : element name ("palm_tissue", "wrist", "elbow_rotation", ...)
     stiffness : [N/m] or [N m/rad]; damping : [N s/m] or [N m s/rad]
@@ -351,7 +330,7 @@ class HandArmModel:
         with the handle (and the contact mass moving with it) clamped: the eigenvalues
         of ``K[1:, 1:]`` against ``M`` (Wang (2014) section 2.5, Table 2.3).
         For the 1-DOF model (n = 0) the only mode is the contact mass on its spring with
-        the handle free: ``sqrt(k1/m1)/(2 pi)`` (about 30.0 Hz, MODEL.md section 1).
+        the handle free: ``sqrt(k1/m1)/(2 pi)`` (about 30.0 Hz, Table 2.4).
         The rigid hand has none.
         """
         if self.n_coordinates > 0:
@@ -635,7 +614,7 @@ def _serial_chain(p: SerialChainParameters) -> HandArmModel:
 def _bent_arm(p: BentArmParameters, glove: GloveParameters | None) -> HandArmModel:
     """Adewusi (2009) bent-arm model, Eqs. 2.1-2.6 (bare) or 2.10-2.15 (gloved).
 
-    Stretches (MODEL.md section 1; signed so that the push compresses them
+    Stretches (docs/model.md; signed so that the push compresses them
     positively): k1 (z_c - z_f), k2 (z_c - z_p), k3 (z_f - z_p), kw (z_p - z_fa),
     ke (z_fa - z_ua + l_ue theta_ua), ks (z_ua + l_us theta_ua - h theta_b), Ke theta_ua,
     Ks (theta_ua - theta_b), Kb theta_b. Gloved, the tissue-plus-glove masses z_tf, z_tp
@@ -765,11 +744,30 @@ def _bent_arm(p: BentArmParameters, glove: GloveParameters | None) -> HandArmMod
     )
 
 
-_PARAMETER_TYPES = (RigidParameters, OneDofParameters, SerialChainParameters, BentArmParameters)
+#: The parameter class of each kind of hand-arm model (the ``kind`` of a
+#: ``conf/hav`` option).
+HAND_ARM_KINDS = {
+    "rigid": RigidParameters,
+    "one_dof": OneDofParameters,
+    "serial_chain": SerialChainParameters,
+    "bent_arm": BentArmParameters,
+}
+#: Any hand-arm parameter set.
+HandArmParameters = RigidParameters | OneDofParameters | SerialChainParameters | BentArmParameters
+_PARAMETER_TYPES = tuple(HAND_ARM_KINDS.values())
+
+
+def hand_arm_kind(params: HandArmParameters) -> str:
+    """The kind name (``"bent_arm"``, ...) of a hand-arm parameter set."""
+    for kind, cls in HAND_ARM_KINDS.items():
+        if type(params) is cls:
+            return kind
+    names = ", ".join(t.__name__ for t in _PARAMETER_TYPES)
+    raise TypeError(f"hand-arm parameters must be one of {names}, not {type(params).__name__}")
 
 
 def build_hand_arm(
-    params: RigidParameters | OneDofParameters | SerialChainParameters | BentArmParameters,
+    params: HandArmParameters,
     glove: GloveParameters | None = None,
 ) -> HandArmModel:
     """Assemble the linear hand-arm model for ``params`` (one of the parameter classes),

@@ -1,15 +1,176 @@
-"""Range checks with messages that name the field and the allowed range.
+"""Declared quantities: every parameter is one dataclass field with its unit, range and
+source, and its checks follow from that declaration.
 
-Shared by the parameter dataclasses of every model and by the config schemas, so a
-bad value reads the same wherever it is caught:
-``tool.mass_body_kg = -1.0 is out of range: must be > 0 kg``.
+A parameter class (``ToolParameters``, ``BentArmParameters``, ``SimulationSettings``,
+...) declares each field with :func:`declared` (or :func:`positive` /
+:func:`non_negative`). The declaration is the one place that says what the field is:
+
+* its description, thesis symbol and source (equation or table of Wang (2014));
+* its unit and allowed range or choices;
+* for the tool and workpiece, the entry of the compiled kernel's parameter vector it
+  fills (``kernel="K_SB"``), so the kernel packing is derived from it.
+
+:func:`check_declared` (called from each class's ``__post_init__``) converts and checks
+every declared field, so a bad value reads the same wherever it is caught:
+``tool.mass_body_kg = -1.0 is out of range: must be > 0 kg``. The Hydra schemas of
+the app layer are generated from the same declarations.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
+import typing
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+from functools import cache
+from typing import Any
 
-__all__ = ["describe_range", "check_range"]
+__all__ = [
+    "Quantity",
+    "declared",
+    "positive",
+    "non_negative",
+    "quantities",
+    "check_declared",
+    "describe_range",
+    "check_range",
+]
+
+
+@dataclass(frozen=True)
+class Quantity:
+    """What a declared field is: description, unit, thesis symbol and source, range.
+
+    ``low``/``high`` are inclusive unless ``open_low``/``open_high``; ``choices``
+    replaces the range for text fields; ``kernel`` names the entry of the kernel's
+    parameter vector (:class:`hammerstudy.kernel.hammer.P`) the field fills.
+    """
+
+    description: str
+    unit: str = ""
+    symbol: str = ""
+    source: str = ""
+    low: float | None = None
+    high: float | None = None
+    open_low: bool = False
+    open_high: bool = False
+    choices: tuple[str, ...] | None = None
+    kernel: str | None = None
+
+    def allowed(self) -> str:
+        """The allowed values as text: ``"> 0 kg"``, ``"one of 'a', 'b'"``."""
+        if self.choices:
+            return "one of " + ", ".join(repr(c) for c in self.choices)
+        return describe_range(self.low, self.high, open_low=self.open_low,
+                              open_high=self.open_high, unit=self.unit)
+
+
+def declared(
+    description: str,
+    *,
+    unit: str = "",
+    symbol: str = "",
+    source: str = "",
+    low: float | None = None,
+    high: float | None = None,
+    open_low: bool = False,
+    open_high: bool = False,
+    choices: Sequence[str] | None = None,
+    kernel: str | None = None,
+    default: Any = dataclasses.MISSING,
+) -> Any:
+    """A dataclass field carrying its :class:`Quantity` in ``metadata["quantity"]``."""
+    quantity = Quantity(description, unit, symbol, source, low, high, open_low, open_high,
+                        None if choices is None else tuple(choices), kernel)
+    return dataclasses.field(default=default, metadata={"quantity": quantity})
+
+
+def positive(description: str, unit: str = "", **kwargs: Any) -> Any:
+    """A declared field that must be ``> 0``."""
+    return declared(description, unit=unit, low=0.0, open_low=True, **kwargs)
+
+
+def non_negative(description: str, unit: str = "", **kwargs: Any) -> Any:
+    """A declared field that must be ``>= 0``."""
+    return declared(description, unit=unit, low=0.0, **kwargs)
+
+
+@cache
+def _hints(cls: type) -> dict[str, Any]:
+    return typing.get_type_hints(cls)
+
+
+def quantities(cls: type | object) -> dict[str, Quantity]:
+    """``{field name: Quantity}`` of the declared fields of a dataclass (or instance)."""
+    cls = cls if isinstance(cls, type) else type(cls)
+    return {f.name: f.metadata["quantity"] for f in dataclasses.fields(cls)
+            if "quantity" in f.metadata}
+
+
+def field_types(cls: type) -> dict[str, Any]:
+    """The resolved type annotations of a dataclass's fields."""
+    return dict(_hints(cls))
+
+
+def _is_number(value: Any) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool) or (
+        type(value).__module__ == "numpy" and hasattr(value, "dtype")
+        and value.dtype.kind in "iuf"
+    )
+
+
+def _convert(name: str, value: Any, kind: Any, quantity: Quantity) -> Any:
+    """``value`` as the field's type, or a one-line ValueError naming ``name``."""
+    allowed = quantity.allowed()
+    if kind is bool:
+        if not isinstance(value, bool) and not (
+            type(value).__module__ == "numpy" and getattr(value, "dtype", None) is not None
+            and value.dtype.kind == "b"
+        ):
+            raise ValueError(f"{name} = {value!r} is not allowed: must be true or false")
+        return bool(value)
+    if kind is str:
+        if not isinstance(value, str):
+            raise ValueError(f"{name} = {value!r} is not allowed: must be {allowed}")
+        if quantity.choices and value not in quantity.choices:
+            raise ValueError(f"{name} = {value!r} is not allowed: must be {allowed}")
+        return value
+    if kind is int:
+        if not _is_number(value) or float(value) != math.floor(float(value)):
+            raise ValueError(f"{name} = {value!r} is not allowed: must be an integer, "
+                             f"{allowed}")
+        number = int(value)
+        check_range(name, number, low=quantity.low, high=quantity.high,
+                    open_low=quantity.open_low, open_high=quantity.open_high,
+                    unit=quantity.unit)
+        return number
+    if kind is float:
+        if not _is_number(value):
+            raise ValueError(f"{name} = {value!r} is not a number: must be {allowed}")
+        return check_range(name, value, low=quantity.low, high=quantity.high,
+                           open_low=quantity.open_low, open_high=quantity.open_high,
+                           unit=quantity.unit)
+    if typing.get_origin(kind) is tuple:
+        if isinstance(value, str | bytes) or not isinstance(value, Iterable):
+            raise ValueError(f"{name} = {value!r} is not allowed: must be a list of numbers "
+                             f"{allowed}")
+        items = list(value)
+        return tuple(_convert(f"{name}[{i}]", v, float, quantity) for i, v in enumerate(items))
+    raise TypeError(f"{name}: no conversion for declared type {kind!r}")  # pragma: no cover
+
+
+def check_declared(obj: Any, prefix: str = "") -> None:
+    """Convert and check every declared field of the dataclass instance ``obj`` in
+    place (frozen dataclasses included); the message names ``prefix.field``."""
+    hints = _hints(type(obj))
+    for f in dataclasses.fields(obj):
+        quantity = f.metadata.get("quantity")
+        if quantity is None:
+            continue
+        name = f"{prefix}.{f.name}" if prefix else f.name
+        value = _convert(name, getattr(obj, f.name), hints[f.name], quantity)
+        object.__setattr__(obj, f.name, value)
 
 
 def describe_range(

@@ -20,15 +20,15 @@ Columns of a row (one row per run):
 =================  ===========  =====================================================
 column             type         meaning
 =================  ===========  =====================================================
-``run_id``         string       hash of the resolved config (``info["config_hash"]``,
-                                :func:`run_id`, equal to ``app.build.config_hash``)
+``run_id``         string       hash of the model configuration (``info["config_hash"]``,
+                                :func:`run_id`, ``Case.config_hash``)
 ``study_id``       string       the study (or sweep) the run belongs to
 ``sample_index``   int64        row of the design / job number of the sweep
 ``status``         string       ``ok`` (regime ``working`` or ``working_modulated``),
                                 ``weak-regime`` (it ran, but ``sealed``,
                                 ``no_impact``, ``multi_impact`` or ``not_settled``),
                                 ``failed`` (no metrics)
-``regime``         string       :data:`~hammerstudy.study.simulate.REGIMES`; null
+``regime``         string       :data:`~hammerstudy.sim.run.REGIMES`; null
                                 when failed
 ``error``          string       ``"ExceptionType: message"`` when failed, else null
 ``error_kind``     string       ``exception`` / ``diverged`` / ``timeout`` /
@@ -39,8 +39,9 @@ column             type         meaning
                                 (``hammerstudy.simulate(json.loads(...))`` reruns
                                 it), null when not given
 ``group.<g>``      string       group choices: ``group.hav`` = ``adewusi_6dof_p75``
-``cfg.<path>``     see below    every value of the resolved config, by its dotted
-                                path: ``cfg.tool.speed_bpm``, ``cfg.sim.method``;
+``cfg.<path>``     see below    every value of the model configuration (the tool,
+                                hav, glove, workpiece, sim and exposure groups), by
+                                its dotted path: ``cfg.tool.speed_bpm``;
                                 list items as ``cfg.hav.masses_kg[0]``
 ``<metric>``       float64      every metric under its own plain name
                                 (``handle_acc_hw_rms_m_s2``); no dot in the name
@@ -86,7 +87,6 @@ from __future__ import annotations
 
 import contextlib
 import datetime as _dt
-import hashlib
 import json
 import math
 import numbers
@@ -105,7 +105,8 @@ import pyarrow as pa
 import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
-from .. import __version__
+from .._version import __version__
+from ..sim.case import config_hash
 
 __all__ = [
     "StoreError",
@@ -171,17 +172,10 @@ class StoreError(ValueError):
 # --------------------------------------------------------------------------- records
 
 
-#: Keys of a resolved config that say how a run is executed or recorded, not what is
-#: simulated: left out of the run id.
-EXECUTION_KEYS = ("rerun", "resume", "force", "study")
-
-
 def run_id(config: Mapping) -> str:
-    """The run id of a resolved config: SHA-256 (first 16 hex digits) of the config
-    without its :data:`EXECUTION_KEYS` and of the package version."""
-    model = {k: v for k, v in config.items() if k not in EXECUTION_KEYS}
-    text = json.dumps({"config": model, "version": __version__}, sort_keys=True, default=str)
-    return hashlib.sha256(text.encode()).hexdigest()[:16]
+    """The run id of a model configuration: :func:`hammerstudy.sim.case.config_hash`
+    (SHA-256 of the configuration and the package version, first 16 hex digits)."""
+    return config_hash(config)
 
 
 def flatten_config(config: Mapping, prefix: str = "cfg") -> dict:
@@ -235,7 +229,7 @@ def record_from_result(
     overrides: Sequence[str] | None = None,
     extra: Mapping[str, object] | None = None,
 ) -> dict:
-    """One row from a :class:`~hammerstudy.study.simulate.SimulationResult` of
+    """One row from a :class:`~hammerstudy.sim.run.SimulationResult` of
     :func:`hammerstudy.simulate` (needs ``info["config"]``; ``info["config_hash"]``
     is the run id, computed from the config when absent).
 

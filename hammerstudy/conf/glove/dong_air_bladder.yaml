@@ -2,7 +2,7 @@
 # (finger- and palm-side layers). Source: Wang (2014) Table 2.1, Eqs. 2.10-2.18.
 # Only valid with the bent-arm hand-arm models (hav=adewusi_6dof_*).
 defaults:
-  - glove_schema
+  - two_point_schema
   - _self_
 kind: two_point
 source: "Dong et al. (2009); Wang (2014) Table 2.1"

@@ -10,6 +10,12 @@ defaults:
   - study: single
   - _self_
 
+exposure:
+  # Hours a day the operator holds the running tool, for A(8) and the EU verdicts
+  # (ISO 5349-1 Eq. 2; Directive 2002/44/EC). A choice, not a thesis value: half an
+  # 8 h shift on the trigger; set your own, e.g. exposure.daily_hours=2.
+  daily_hours: 4.0
+
 rerun: "off"     # off | save (an .rrd in the run directory) | spawn (open the viewer)
 resume: true     # skip runs already stored (status ok or weak-regime) in the same store
 force: false     # rerun them anyway

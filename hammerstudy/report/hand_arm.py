@@ -8,7 +8,7 @@ on 2.5-1000 Hz. Writes ``linear_responses.csv`` (long format),
 ``natural_frequencies.csv``, ``static_deflections.csv``, ``thesis_comparison.csv`` and
 PNG plots, and prints the comparison with Tables 2.3 and 2.6.
 
-Run ``python -m hammerstudy.study.hand_arm_report [--out DIR]``.
+Run ``python -m hammerstudy.app.reports hand-arm [--out DIR]``.
 """
 
 from __future__ import annotations

@@ -14,7 +14,7 @@ palm_mass_kg: 0.47            # m_p, Table 2.2
 forearm_mass_kg: 1.09         # m_fa, Table 2.2
 upper_arm_mass_kg: 1.73       # m_ua, Table 2.2
 trunk_mass_kg: 29.51          # m_b, Table 2.2 (enters only through J_b)
-# J_ua: Table 2.2 prints 0.061 kg m^2; erratum (MODEL.md section 1): Table 2.3's
+# J_ua: Table 2.2 prints 0.061 kg m^2; erratum (docs/model.md): Table 2.3's
 # upper-arm rotation modes (71.33 / 106.47 Hz) follow from 0.0061. The printed value
 # stays selectable: hav.upper_arm_inertia_kg_m2=0.061
 upper_arm_inertia_kg_m2: 0.0061   # J_ua, Table 2.2 prints 0.061 (erratum above)

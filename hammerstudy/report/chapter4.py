@@ -69,7 +69,7 @@ class ThesisRow:
 
 
 def thesis_rows(tables: tuple[str, ...] | None = None) -> list[ThesisRow]:
-    """Rows of the packaged copy of ``shared/data/thesis_tables.csv``."""
+    """Rows of the thesis tables shipped with the package (``hammerstudy/data``)."""
     rows = []
     for rec in csv.DictReader(thesis_tables_csv().splitlines()):
         row = ThesisRow(
@@ -122,7 +122,7 @@ def _nominal_case(table: str, spec: Chapter4Spec) -> str | None:
 
 
 #: Where the thesis gives the nominal case (1830 bpm, 6-DOF hand at 30/75 N, bare,
-#: energy dissipator), table -> case name; MODEL.md §3.
+#: energy dissipator), table -> case name (docs/model.md#what-the-thesis-reports).
 NOMINAL_ROWS = {
     "4.3": "adewusi_6dof_p75",
     "4.4": "adewusi_6dof_p75",
@@ -134,7 +134,7 @@ NOMINAL_ROWS = {
 
 
 def nominal_thesis_values() -> dict[str, float]:
-    """The thesis's values of the nominal case (MODEL.md §3), by our metric name."""
+    """The thesis's values of the nominal case, by our metric name."""
     values = {}
     for row in thesis_rows(tuple(NOMINAL_ROWS)):
         if NOMINAL_ROWS[row.table] == row.case:
@@ -204,8 +204,8 @@ def write_chapter4_report(
 
     ``rows`` are :func:`compare` records (with ``regime`` and ``overrides`` added by the
     caller). Each table shows thesis, ours, the error, both changes from the table's
-    nominal case and whether their directions agree; rows MODEL.md lists as
-    irreproducible are marked, not left out.
+    nominal case and whether their directions agree; rows that no reading of the
+    equations reproduces are marked, not left out.
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -218,8 +218,9 @@ def write_chapter4_report(
         f"{len(rows)} thesis values; {within5} within 5 % of ours; changes from the "
         f"table's nominal case agree in direction for {agree} of {len(judged)}.",
         "Direction: *agrees* when both changes have the same sign or both are within "
-        "0.5 %. *(known)*: MODEL.md reports that no reading of the equations reproduces "
-        "this row (1300 bpm, Tables 4.9-4.10, push force) or it is a laboratory value.",
+        "0.5 %. *(known)*: no reading of the thesis's equations reproduces this row "
+        "(1300 bpm, Tables 4.9-4.10, push force; see docs/model.md, \"Where the model and "
+        "the thesis disagree\") or it is a laboratory value.",
     ]
     if note:
         lines += ["", note]

@@ -5,15 +5,19 @@
 crank revolutions of the settled cycle to the metrics of Wang (2014) Chapter 4 and
 ISO 5349-1. It also classifies the run's regime (working / sealed / multi-impact /
 no impact / not settled), since from rest some parameter points seal the upper
-chamber around a trapped air mass (MODEL.md §2, "Regimes and history").
+chamber around a trapped air mass (``docs/model.md``, "Regimes and history").
 """
 
 from __future__ import annotations
 
+import hashlib
 import math
+import os
+import tempfile
 import time
 from dataclasses import dataclass, field
 from functools import cached_property
+from pathlib import Path
 
 import numpy as np
 from scipy import fft as scipy_fft
@@ -21,18 +25,23 @@ from scipy.fft import next_fast_len
 
 from ..kernel.hammer import (
     N_TOOL_STATES,
-    PEAK,
-    STAT,
-    STATUS,
+    STATUS_MESSAGES,
     A,
+    Counter,
+    Peak,
     S,
+    Status,
+    StepControl,
     integrate_dopri5,
     integrate_rk4,
-    pack_parameters,
 )
+from ..kernel.pack import new_record, pack_model
 from ..metrics import rms, weighted_rms
+from ..metrics.exposure import exposure_metrics
 from ..models.hammer import ToolParameters, WorkpieceParameters, static_equilibrium
 from ..models.hand_arm import HandArmModel
+from .case import Case
+from .settings import SimulationSettings
 
 __all__ = [
     "SimulationSettings",
@@ -40,6 +49,9 @@ __all__ = [
     "SimulationResult",
     "SimulationError",
     "run",
+    "simulate_case",
+    "continuation_state",
+    "set_cache_dir",
     "static_initial_state",
     "METRIC_NAMES",
     "REGIMES",
@@ -78,44 +90,29 @@ SEGMENT_METRICS = {
 }
 
 
+#: First trial step of the adaptive integrator [s]; the step control adapts it within
+#: a few steps.
+INITIAL_STEP_S = 1e-6
+
+#: ``error_kind`` of a run whose integration ended with a :class:`Status`.
+FAILURE_KINDS = {
+    Status.NONPHYSICAL: "diverged",
+    Status.NOT_FINITE: "diverged",
+    Status.STEP_LIMIT: "step-limit",
+    Status.STEP_UNDERFLOW: "step-underflow",
+    Status.WALL_TIME: "timeout",
+}
+
+
 class SimulationError(RuntimeError):
-    """The integration stopped early: a non-physical state or NaN (``kind``
-    ``"diverged"``), the step limit (``"step-limit"``) or the wall-time limit
-    (``"timeout"``)."""
+    """The integration stopped early; ``kind`` is the run's ``error_kind``
+    (:data:`FAILURE_KINDS`: a non-physical state or NaN ``"diverged"``, the step limit
+    ``"step-limit"``, an unresolvable step ``"step-underflow"``, the wall-time limit
+    ``"timeout"``)."""
 
     def __init__(self, message: str, kind: str = "diverged") -> None:
         super().__init__(message)
         self.kind = kind
-
-
-@dataclass(frozen=True)
-class SimulationSettings:
-    """Integration and measurement settings (``conf/solver/*.yaml``, key ``sim``)."""
-
-    method: str
-    duration_s: float
-    measure_s: float
-    rtol: float
-    max_step_s: float
-    event_min_step_s: float
-    rk4_step_s: float
-    sample_rate_hz: float
-    initial_state: str
-    record: str
-    settle_tolerance: float
-    max_steps: int
-    max_wall_s: float
-
-    def __post_init__(self) -> None:
-        if self.method not in ("dopri5", "rk4"):
-            raise ValueError(
-                f"sim.method = {self.method!r} is not allowed: must be 'dopri5' or 'rk4'"
-            )
-        if self.measure_s > self.duration_s:
-            raise ValueError(
-                f"sim.measure_s = {self.measure_s:g} is out of range: must be <= sim.duration_s "
-                f"= {self.duration_s:g} s"
-            )
 
 
 @dataclass(frozen=True)
@@ -279,7 +276,7 @@ def run(
             f"initial state has {initial.state.shape[0]} entries; the model with hand "
             f"'{hand.name}' needs {ns}"
         )
-    params, minv, hk, hc = pack_parameters(
+    model = pack_model(
         tool,
         workpiece,
         hand,
@@ -293,75 +290,34 @@ def run(
     t_measure = (n_total - n_measured) * rev
     t_out0 = 0.0 if settings.record == "full" else t_measure
     n_out = int(round((t_end - t_out0) / dt)) + 1
-    out_y = np.empty((ns, n_out))
-    out_dy = np.empty((ns, n_out))
-    out_aux = np.empty((A.SIZE, n_out))
-    stats = np.zeros(STAT.SIZE)
-    onset_times = np.zeros(64 * n_measured + 64)
-    peaks = np.full(PEAK.SIZE, np.inf)
-    peaks[[PEAK.BIT_ACC_MAX, PEAK.BODY_ACC_MAX, PEAK.CUTTING_MAX]] = -np.inf
+    record = new_record(ns, first_sample_s=t_out0, sample_step_s=dt, samples=n_out,
+                        count_from_s=t_measure, max_onsets=64 * n_measured + 64)
     y0 = np.ascontiguousarray(initial.state, dtype=np.float64)
     deadline = time.perf_counter() + settings.max_wall_s if settings.max_wall_s > 0 else 0.0
     if settings.method == "dopri5":
         scale, rel = _error_scales(n_hand)
-        status = integrate_dopri5(
-            y0,
-            0.0,
-            params,
-            minv,
-            hk,
-            hc,
-            settings.rtol,
-            scale,
-            rel,
-            1e-6,
-            settings.max_step_s,
-            settings.event_min_step_s,
-            t_out0,
-            dt,
-            out_y,
-            out_dy,
-            out_aux,
-            t_measure,
-            settings.max_steps,
-            onset_times,
-            peaks,
-            stats,
-            deadline,
-        )
+        control = StepControl(settings.rtol, scale, rel, INITIAL_STEP_S, settings.max_step_s,
+                              settings.event_min_step_s, settings.max_steps, deadline)
+        status = integrate_dopri5(y0, 0.0, model, control, record)
     else:
         steps_per_sample = max(int(math.ceil(dt / settings.rk4_step_s - 1e-9)), 1)
-        status = integrate_rk4(
-            y0,
-            0.0,
-            params,
-            minv,
-            hk,
-            hc,
-            steps_per_sample,
-            t_out0,
-            dt,
-            out_y,
-            out_dy,
-            out_aux,
-            t_measure,
-            onset_times,
-            peaks,
-            stats,
-            deadline,
-        )
-    if status != 0:
-        kind = {3: "step-limit", 5: "timeout"}.get(int(status), "diverged")
+        status = integrate_rk4(y0, 0.0, model, steps_per_sample, deadline, record)
+    stats = record.counters
+    peaks = record.peaks
+    onset_times = record.onset_times
+    out_y, out_dy, out_aux = record.states, record.derivatives, record.aux
+    if status != Status.OK:
         raise SimulationError(
-            f"integration stopped at t = {stats[STAT.T_STOP]:.6f} s: {STATUS[int(status)]}",
-            kind,
+            f"integration stopped at t = {stats[Counter.STOP_TIME_S]:.6f} s: "
+            f"{STATUS_MESSAGES[Status(int(status))]}",
+            FAILURE_KINDS.get(Status(int(status)), "diverged"),
         )
     times = t_out0 + dt * np.arange(n_out)
     first = int(round((t_measure - t_out0) / dt))
     # the measured window: n_measured revolutions, the closing sample left out so the
     # record is exactly periodic for the spectra
     window = slice(first, first + n_measured * per_rev)
-    n_onsets = min(int(stats[STAT.STRIKER_BOLT_ONSETS]), onset_times.size)
+    n_onsets = min(int(stats[Counter.STRIKER_BOLT_ONSETS]), onset_times.size)
     metrics, regime = _reduce(
         out_y.T,  # (samples, channels) views of the channel-major records
         out_dy.T,
@@ -378,10 +334,11 @@ def run(
         settings,
     )
     stats_dict = {
-        "accepted_steps": float(stats[STAT.ACCEPTED]),
-        "rejected_steps": float(stats[STAT.REJECTED]),
-        "rhs_calls": float(stats[STAT.RHS_CALLS]),
-        "event_retries": float(stats[STAT.EVENT_RETRIES]),
+        "accepted_steps": float(stats[Counter.ACCEPTED]),
+        "rejected_steps": float(stats[Counter.REJECTED]),
+        "rhs_calls": float(stats[Counter.RHS_CALLS]),
+        "event_retries": float(stats[Counter.EVENT_RETRIES]),
+        "switch_crossings": float(stats[Counter.SWITCH_CROSSINGS]),
     }
     return SimulationResult(
         metrics=metrics,
@@ -437,16 +394,16 @@ def _reduce(
     m["blow_frequency_hz"] = blows / (n_measured * rev)
     m["cycle_frequency_hz"] = _fundamental_hz(bit_acc, fs)
     m["striker_bolt_impacts_per_rev"] = blows / n_measured
-    m["striker_bolt_contacts_per_rev"] = float(stats[STAT.STRIKER_BOLT_ONSETS]) / n_measured
-    m["bolt_body_impacts_per_rev"] = float(stats[STAT.BOLT_BODY_ONSETS]) / n_measured
-    m["bit_acc_peak_down_m_s2"] = max(0.0, float(peaks[PEAK.BIT_ACC_MAX]))
-    m["bit_acc_peak_up_m_s2"] = max(0.0, -float(peaks[PEAK.BIT_ACC_MIN]))
+    m["striker_bolt_contacts_per_rev"] = float(stats[Counter.STRIKER_BOLT_ONSETS]) / n_measured
+    m["bolt_body_impacts_per_rev"] = float(stats[Counter.BOLT_BODY_ONSETS]) / n_measured
+    m["bit_acc_peak_down_m_s2"] = max(0.0, float(peaks[Peak.BIT_ACC_MAX]))
+    m["bit_acc_peak_up_m_s2"] = max(0.0, -float(peaks[Peak.BIT_ACC_MIN]))
     m["bit_acc_rms_m_s2"] = rms(bit_acc)
     m["handle_acc_rms_m_s2"] = rms(handle_acc)
     m["handle_acc_hw_rms_m_s2"] = weighted_rms(handle_acc, fs)
-    m["handle_acc_peak_down_m_s2"] = max(0.0, float(peaks[PEAK.BODY_ACC_MAX]))
-    m["handle_acc_peak_up_m_s2"] = max(0.0, -float(peaks[PEAK.BODY_ACC_MIN]))
-    m["cutting_force_peak_n"] = float(peaks[PEAK.CUTTING_MAX])
+    m["handle_acc_peak_down_m_s2"] = max(0.0, float(peaks[Peak.BODY_ACC_MAX]))
+    m["handle_acc_peak_up_m_s2"] = max(0.0, -float(peaks[Peak.BODY_ACC_MIN]))
+    m["cutting_force_peak_n"] = float(peaks[Peak.CUTTING_MAX])
     m["orifice_open_max"] = float(aux[:, A.ORIFICE_OPEN].max())
     n = len(hand.coordinate_names)
     for segment, name in SEGMENT_METRICS.items():
@@ -560,3 +517,85 @@ def _state_repeat_error(states: np.ndarray, window: slice, per_rev: int) -> floa
     return float(change.max())
 
 
+
+
+# ------------------------------------------------------------------ cases and starts
+_CACHE_DIR: Path | None = None
+_MEMORY: dict[str, InitialState] = {}
+
+
+def set_cache_dir(path: str | os.PathLike | None) -> None:
+    """Keep computed continuation starts in ``path`` too (``None``: in memory only)."""
+    global _CACHE_DIR
+    _CACHE_DIR = None if path is None else Path(path)
+
+
+def _kernel_stamp() -> str:
+    """A digest of the kernel's and the model's source: a cached settled state is only
+    reused by the code that computed it."""
+    from ..kernel import hammer as kernel
+    from ..models import hammer as model
+
+    text = Path(kernel.__file__).read_bytes() + Path(model.__file__).read_bytes()
+    return hashlib.sha256(text).hexdigest()[:8]
+
+
+def continuation_state(reference: Case) -> InitialState:
+    """The settled cycle of ``reference`` (the nominal tool and workpiece with the
+    case's hand, glove and solver): the final state of its static-start run. Computed
+    once per reference, kept in memory and, after :func:`set_cache_dir`, on disk."""
+    static = reference.with_values({"sim.initial_state": "static"})
+    key = static.config_hash
+    if key in _MEMORY:
+        return _MEMORY[key]
+    path = None if _CACHE_DIR is None else _CACHE_DIR / "continuation" / (
+        f"{key}-{_kernel_stamp()}.npz")
+    if path is not None and path.is_file():
+        with np.load(path) as data:
+            state = InitialState(data["state"].copy(), float(data["phase"]),
+                                 float(data["reference"]), "continuation")
+    else:
+        result = run(static.tool, static.workpiece, static.hand, static.settings)
+        state = InitialState(result.final_state.copy(), result.final_crank_phase_rad,
+                             result.initial_state.handle_reference_m, "continuation")
+        if path is not None:
+            _save_state(path, state)
+    _MEMORY[key] = state
+    return state
+
+
+def _save_state(path: Path, state: InitialState) -> None:
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        # a unique temporary name: parallel workers may write the same entry at once
+        handle, tmp = tempfile.mkstemp(dir=path.parent, suffix=".npz.tmp")
+        with os.fdopen(handle, "wb") as stream:
+            np.savez(stream, state=state.state, phase=state.crank_phase_rad,
+                     reference=state.handle_reference_m)
+        os.replace(tmp, path)
+    except OSError:  # a read-only or full disk: the state stays in memory
+        pass
+
+
+def simulate_case(case: Case) -> SimulationResult:
+    """Run a :class:`Case` from its initial-state strategy and add the exposure metrics
+    (A(8) at ``case.exposure.daily_hours``, ISO 5349-1) to the run's own.
+
+    ``result.info`` holds the case's model configuration (``config``), its run id
+    (``config_hash``) and the initial-state strategy (``initial_state``).
+    """
+    initial = None
+    if case.settings.initial_state == "continuation":
+        if case.reference is None:
+            raise ValueError("sim.initial_state=continuation needs a case with a reference "
+                             "(the nominal tool and workpiece); build it with "
+                             "hammerstudy.simulate or give Case.reference")
+        initial = continuation_state(case.reference)
+    result = run(case.tool, case.workpiece, case.hand, case.settings, initial)
+    result.metrics.update(
+        exposure_metrics(result.metrics["handle_acc_hw_rms_m_s2"], case.exposure))
+    result.info["config"] = case.model_config()
+    result.info["config_hash"] = case.config_hash
+    result.info["initial_state"] = result.initial_state.strategy
+    result.info["daily_hours"] = case.exposure.daily_hours
+    return result

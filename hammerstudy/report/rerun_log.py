@@ -1,6 +1,6 @@
 """Log a run's time series to `Rerun <https://rerun.io>`_ (``.rrd`` file and/or live viewer).
 
-:func:`log_series` takes :attr:`hammerstudy.study.simulate.SimulationResult.series` (a
+:func:`log_series` takes :attr:`hammerstudy.sim.run.SimulationResult.series` (a
 DataFrame indexed by simulated time [s]) and sends every mapped column in bulk with one
 ``send_columns`` call per entity on the ``sim_time`` timeline (a duration timeline, in
 seconds), together with a blueprint that lays the plots out in grouped time-series views:

@@ -37,6 +37,6 @@ glove_keys:
   kg2: glove.palm_stiffness_n_per_m
   cg1: glove.finger_damping_ns_per_m
   cg2: glove.palm_damping_ns_per_m
-# rows MODEL.md reports no reading of the equations reproduces (tables, or text in the
-# case name), and the laboratory rows
+# rows no reading of the equations reproduces (tables, or text in the case name; see
+# docs/model.md, "Where the model and the thesis disagree"), and the laboratory rows
 known_disagreements: ["4.9", "4.10", "4.12", "speed_bpm=1300", "lab_"]

@@ -1,6 +1,6 @@
 # Bare hand: no anti-vibration glove.
 defaults:
-  - glove_schema
+  - none_schema
   - _self_
 kind: none
 source: "bare hand"

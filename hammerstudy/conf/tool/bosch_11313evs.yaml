@@ -1,12 +1,12 @@
 # BOSCH 11313 EVS electro-pneumatic chipping hammer.
 # Source: Wang (2014), Appendix (geometry, masses, air), Table 3.4 (contact pairs),
-# §3.3; values marked "not in thesis" were chosen by scans of the model (MODEL.md §2).
+# §3.3; values marked "not in thesis" were chosen by scans of the model (docs/model.md, "Values the thesis does not give").
 defaults:
   - tool_schema
   - _self_
 source: "Wang (2014) Appendix, Table 3.4"
 speed_bpm: 1830.0                 # nominal blow rate, §4.2 (30.5 Hz)
-min_speed_bpm: 1300.0             # tool's speed range, §4.5.3
+min_speed_bpm: 1300.0             # tool's speed range, §3.2
 max_speed_bpm: 2600.0
 allow_speed_outside_range: false
 crank_radius_m: 0.01608           # r, Appendix
@@ -21,10 +21,10 @@ min_bolt_striker_gap_m: 0.04539   # (L_BS)min, Appendix
 min_bolt_body_gap_m: 0.16257      # (L_BC)min, Appendix
 min_bit_bolt_gap_m: 0.05885       # (L_TB)min, Appendix
 max_bushing_position_m: 0.14642   # (L_CBC)max, Appendix
-upper_disk_length_m: 0.0275       # L_UCD, not in thesis (MODEL.md §2 scans)
-bushing_length_m: 0.033           # L_CB, not in thesis (MODEL.md §2 scans)
+upper_disk_length_m: 0.0275       # L_UCD, not in thesis (docs/model.md scans)
+bushing_length_m: 0.033           # L_CB, not in thesis (docs/model.md scans)
 spring_preload_n: 70.0            # (F_S)min, Appendix
-spring_rate_n_per_m: 3000.0       # k_S, not in thesis (MODEL.md §2 scans)
+spring_rate_n_per_m: 3000.0       # k_S, not in thesis (docs/model.md scans)
 mass_body_kg: 4.35                # M_C, Appendix
 mass_striker_kg: 0.20262          # M_S, Appendix
 mass_bolt_kg: 0.19408             # M_B, Appendix

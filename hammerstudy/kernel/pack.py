@@ -1,0 +1,123 @@
+"""From the model dataclasses to the kernel's flat arrays, and empty output records.
+
+Not compiled: this runs once per run. The parameter vector is derived from the
+declarations of :class:`~hammerstudy.models.hammer.ToolParameters` and
+:class:`~hammerstudy.models.hammer.WorkpieceParameters` (each field's ``kernel``
+entry); the entries the model computes are listed in :data:`DERIVED_ENTRIES`. Both are
+checked against :class:`~hammerstudy.kernel.hammer.P` when this module is imported,
+so a parameter without a kernel entry or an entry without a source cannot go unnoticed.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..models.hammer import ToolParameters, WorkpieceParameters, orifice_area_m2
+from ..models.hand_arm import HandArmModel
+from ..models.validation import quantities
+from .hammer import AUX_SIZE, N_TOOL_STATES, Counter, Model, P, Peak, Record
+
+__all__ = ["DERIVED_ENTRIES", "pack_model", "new_record", "n_states"]
+
+
+def n_states(n_hand: int) -> int:
+    """Length of the state vector for a hand-arm model with ``n_hand`` coordinates."""
+    return N_TOOL_STATES + 2 * n_hand
+
+
+def new_record(
+    n_states_: int,
+    *,
+    first_sample_s: float,
+    sample_step_s: float,
+    samples: int,
+    count_from_s: float,
+    max_onsets: int,
+) -> Record:
+    """An empty :class:`Record` for ``samples`` samples of an ``n_states_`` state."""
+    peaks = np.full(Peak.SIZE, np.inf)
+    peaks[[Peak.BIT_ACC_MAX, Peak.BODY_ACC_MAX, Peak.CUTTING_MAX]] = -np.inf
+    return Record(
+        float(first_sample_s),
+        float(sample_step_s),
+        np.empty((n_states_, samples)),
+        np.empty((n_states_, samples)),
+        np.empty((AUX_SIZE, samples)),
+        float(count_from_s),
+        np.zeros(max_onsets),
+        np.zeros(max_onsets),
+        peaks,
+        np.zeros(Counter.SIZE),
+    )
+
+
+# ------------------------------------------------------------------ packing
+#: Entries of :class:`P` that :func:`pack_model` computes (every other entry is filled
+#: from the declared field whose ``kernel`` names it).
+DERIVED_ENTRIES = {
+    "OMEGA": "crank speed [rad/s] from tool.speed_bpm",
+    "CRANK_PHASE": "crank angle at t = 0 [rad]",
+    "A_UH": "total orifice area [m^2] = orifice_count * pi D_UH^2 / 4",
+    "M_C": "tool-body mass plus the hand's contact (tissue) mass [kg]",
+    "BODY_MASS_ONLY": "tool-body mass alone, for its weight [kg]",
+    "F_PUSH": "net static push of the hand [N]",
+    "HANDLE_REF": "absolute body position where the hand's deviation is zero [m]",
+    "PISTON_RUNNING": "1: the crank turns; 0 stops the piston (checks)",
+    "N_HAND": "number of internal hand-arm coordinates",
+}
+
+
+def _declared_entries() -> dict[str, tuple[type, str]]:
+    """``{P entry: (parameter class, field)}`` of the declared tool and workpiece fields."""
+    entries: dict[str, tuple[type, str]] = {}
+    for cls in (ToolParameters, WorkpieceParameters):
+        for name, quantity in quantities(cls).items():
+            if quantity.kernel is not None:
+                entries[quantity.kernel] = (cls, name)
+    return entries
+
+
+_DECLARED = _declared_entries()
+_missing = {e.name for e in P if e is not P.SIZE} - set(_DECLARED) - set(DERIVED_ENTRIES)
+_double = set(_DECLARED) & set(DERIVED_ENTRIES)
+_unknown = set(_DECLARED) - {e.name for e in P}
+if _missing or _double or _unknown:  # pragma: no cover - a layout error, found at import
+    raise ImportError(f"kernel layout: P entries without a source {sorted(_missing)}, "
+                      f"filled twice {sorted(_double)}, unknown {sorted(_unknown)}")
+
+
+def pack_model(
+    tool: ToolParameters,
+    workpiece: WorkpieceParameters,
+    hand: HandArmModel,
+    *,
+    handle_reference_m: float,
+    crank_phase_rad: float = 0.0,
+    piston_running: bool = True,
+) -> Model:
+    """Flatten the model into a kernel :class:`Model` (C-contiguous float64 arrays).
+
+    Every declared tool and workpiece field with a ``kernel`` entry is copied in; the
+    :data:`DERIVED_ENTRIES` are computed here.
+    """
+    p = np.zeros(P.SIZE)
+    groups = {ToolParameters: tool, WorkpieceParameters: workpiece}
+    for entry, (cls, name) in _DECLARED.items():
+        p[P[entry]] = float(getattr(groups[cls], name))
+    p[P.OMEGA] = tool.crank_speed_rad_s
+    p[P.CRANK_PHASE] = crank_phase_rad
+    p[P.A_UH] = orifice_area_m2(tool)
+    p[P.M_C] = tool.mass_body_kg + hand.contact_mass_kg
+    p[P.BODY_MASS_ONLY] = tool.mass_body_kg
+    p[P.F_PUSH] = hand.push_n
+    p[P.HANDLE_REF] = handle_reference_m
+    p[P.PISTON_RUNNING] = float(piston_running)
+    n = len(hand.coordinate_names)
+    p[P.N_HAND] = n
+    if n:
+        minv = np.ascontiguousarray(np.linalg.inv(hand.mass_matrix), dtype=np.float64)
+    else:
+        minv = np.zeros((0, 0))
+    k = np.ascontiguousarray(hand.stiffness_matrix, dtype=np.float64).reshape(n + 1, n + 1)
+    c = np.ascontiguousarray(hand.damping_matrix, dtype=np.float64).reshape(n + 1, n + 1)
+    return Model(p, minv, k, c)

@@ -1,0 +1,104 @@
+"""Analyse a design study that has run and write its report (``report.md`` beside the
+store): the grid report, the Morris screening or the Sobol' indices."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from ..sim.catalogue import known_metrics
+from ..study.execute import DesignRun, failure_summary
+from ..study.sensitivity import analyze_morris, analyze_sobol, convergence
+from .common import check_metrics
+from .grid import write_grid_report
+from .morris import write_morris_report
+from .sobol import write_sobol_report
+
+__all__ = ["write_design_report"]
+
+#: The metric a design analyses when its study file names none.
+DEFAULT_OUTPUT = "handle_acc_hw_rms_m_s2"
+
+
+def _weak_regime_lines(frame) -> list[str]:
+    weak = frame.loc[frame["status"] == "weak-regime", "regime"].value_counts().to_dict()
+    if not weak:
+        return []
+    return [
+        f"**{sum(weak.values())} of {len(frame)} runs did not reach a settled working "
+        "cycle** (" + ", ".join(f"{k}: {v}" for k, v in weak.items()) + "). They are "
+        "kept in the analysis: the indices describe the tool as it behaves from the "
+        "chosen initial state, regime changes included. `sim.initial_state="
+        "continuation` starts every run from the settled nominal cycle instead."
+    ]
+
+
+def write_design_report(run: DesignRun) -> Path:
+    """Analyse ``run`` and write its report; returns the path of ``report.md``.
+
+    A Sobol or Morris analysis with failed rows refuses (a one-line ``ValueError`` that
+    says how to go on) unless ``study.impute`` says how to fill them.
+    """
+    study, frame, root = run.settings, run.frame, run.root
+    summary = failure_summary(frame)
+    outputs = list(run.study_file.outputs) or [DEFAULT_OUTPUT]
+    available = [c for c in frame.columns if c in known_metrics()]
+    if frame.empty or (frame["status"] == "failed").all():
+        raise ValueError(
+            f"study {run.study_id}: every one of its {len(frame)} rows failed ({summary}); "
+            f"nothing to analyse. The rows and their errors are in {run.store.results_path}"
+        )
+    check_metrics(outputs, available)
+    failed = int((frame["status"] == "failed").sum())
+    extra = [f"**Failed runs:** {summary}."] if summary else []
+    extra += _weak_regime_lines(frame)
+    if study.kind == "grid":
+        return write_grid_report(root, frame, factors=[f"cfg.{f.name}" for f in run.factors],
+                                 metrics=outputs, variant=None,
+                                 title=f"Grid study {run.study_id}", study_id=run.study_id,
+                                 extra_lines=extra)
+    values = {m: frame[m].to_numpy(dtype=float) if m in frame else np.full(len(frame), np.nan)
+              for m in outputs}
+    impute = None if study.impute == "none" else study.impute
+    if study.kind == "morris":
+        try:
+            results = analyze_morris(run.problem, run.samples, values, seed=study.seed,
+                                     impute=impute, num_resamples=study.num_resamples,
+                                     conf_level=study.conf_level)
+        except ValueError as error:
+            raise ValueError(
+                f"Morris analysis of {run.study_id} refused: {str(error).splitlines()[0]} "
+                f"({summary}); run the study again to retry the failed rows, or set "
+                "study.impute=mean|median"
+            ) from error
+        return write_morris_report(
+            root, results, title=f"Morris screening {run.study_id}", study_id=run.study_id,
+            trajectories=study.trajectories, levels=study.levels, seed=study.seed,
+            n_runs=len(frame), n_failed=failed, factors=run.factors, extra_lines=extra,
+        )
+    try:
+        results = analyze_sobol(run.problem, values, calc_second_order=study.second_order,
+                                num_resamples=study.num_resamples,
+                                conf_level=study.conf_level, seed=study.seed, impute=impute)
+    except ValueError as error:
+        raise ValueError(
+            f"Sobol analysis of {run.study_id} refused: {str(error).splitlines()[0]} "
+            f"({summary}); run the study again to retry the failed rows (resume keeps "
+            "the others), or set study.impute=mean|median; the rows are in "
+            f"{run.store.results_path}"
+        ) from error
+    curves = {}
+    if study.n >= 32:
+        ns = [2**k for k in range(4, int(math.log2(study.n)) + 1)]
+        for metric, y in values.items():
+            if np.isfinite(y).all():
+                curves[metric] = convergence(run.problem, y, ns, seed=study.seed,
+                                             calc_second_order=study.second_order)
+    return write_sobol_report(
+        root, results, convergence=curves,
+        title=f"Sobol' indices: {run.study_file.description}", study_id=run.study_id,
+        n_base=study.n, seed=study.seed, n_failed=failed, factors=run.factors,
+        extra_lines=extra,
+    )

@@ -1,0 +1,101 @@
+"""The metric catalogue: every metric a run reports, with its label, unit and meaning.
+
+One place for what a metric is called in a table or on an axis ("handle a_hw
+[m/s²]"); reports, the run browser and study-file checks read it from here.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+__all__ = ["MetricInfo", "METRICS", "metric_info", "axis_label", "known_metrics"]
+
+
+@dataclass(frozen=True)
+class MetricInfo:
+    """A metric's short label (for axes and tables), unit and one-line description."""
+
+    name: str
+    label: str
+    unit: str
+    description: str
+
+    @property
+    def axis_label(self) -> str:
+        """``"handle a_hw [m/s²]"`` (no brackets for a dimensionless metric)."""
+        return f"{self.label} [{self.unit}]" if self.unit else self.label
+
+
+def _m(name: str, label: str, unit: str, description: str) -> MetricInfo:
+    return MetricInfo(name, label, unit, description)
+
+
+_ALL = [
+    _m("p_uc_max_pa", "P_UC max", "Pa", "largest upper-chamber pressure (Table 4.6)"),
+    _m("p_uc_min_pa", "P_UC min", "Pa", "smallest upper-chamber pressure (Table 4.6)"),
+    _m("blow_frequency_hz", "blow frequency", "Hz",
+       "striker-bolt blows per second (contacts within 0.1 revolution are one blow)"),
+    _m("cycle_frequency_hz", "cycle frequency", "Hz",
+       "fundamental of the bit acceleration, from its autocorrelation"),
+    _m("striker_bolt_impacts_per_rev", "blows per revolution", "",
+       "striker-bolt blows per crank revolution (1 in the working cycle)"),
+    _m("striker_bolt_contacts_per_rev", "striker-bolt contacts per revolution", "",
+       "every striker-bolt contact onset, rebounds included"),
+    _m("bolt_body_impacts_per_rev", "bolt-body impacts per revolution", "",
+       "bolt-body contact onsets per revolution (0 in the thesis, §4.3)"),
+    _m("bit_acc_peak_down_m_s2", "bit peak, down", "m/s²",
+       "largest downward tool-bit acceleration (Table 4.4)"),
+    _m("bit_acc_peak_up_m_s2", "bit peak, up", "m/s²",
+       "largest upward tool-bit acceleration (Table 4.4)"),
+    _m("bit_acc_rms_m_s2", "bit r.m.s.", "m/s²", "r.m.s. tool-bit acceleration (Table 4.6)"),
+    _m("handle_acc_rms_m_s2", "handle r.m.s.", "m/s²",
+       "unweighted r.m.s. handle acceleration (Table 4.5)"),
+    _m("handle_acc_hw_rms_m_s2", "handle a_hw", "m/s²",
+       "ISO 5349-1 W_h-weighted r.m.s. handle acceleration (Table 4.5)"),
+    _m("handle_acc_peak_down_m_s2", "handle peak, down", "m/s²",
+       "largest downward handle acceleration (Table 4.3)"),
+    _m("handle_acc_peak_up_m_s2", "handle peak, up", "m/s²",
+       "largest upward handle acceleration (Table 4.3)"),
+    _m("cutting_force_peak_n", "cutting force peak", "N",
+       "largest tool-tip force on the workpiece (Table 4.12)"),
+    _m("orifice_open_max", "orifice opening max", "",
+       "largest open fraction C_AU of the upper orifices (0: sealed)"),
+    _m("cycle_repeat_error", "cycle spread", "",
+       "largest per-revolution spread of P_UC, cutting force and r.m.s. values, relative"),
+    _m("cycle_drift", "cycle drift", "",
+       "change of the per-revolution means between the halves of the window, relative"),
+    _m("state_repeat_error", "state repeat error", "",
+       "largest change of a state over the last revolution, relative to its range"),
+    _m("fingers_acc_rms_m_s2", "fingers r.m.s.", "m/s²",
+       "r.m.s. finger acceleration (Table 4.11)"),
+    _m("palm_acc_rms_m_s2", "palm r.m.s.", "m/s²", "r.m.s. palm-wrist acceleration (Table 4.11)"),
+    _m("forearm_acc_rms_m_s2", "forearm r.m.s.", "m/s²", "r.m.s. forearm acceleration"),
+    _m("upper_arm_acc_rms_m_s2", "upper arm r.m.s.", "m/s²", "r.m.s. upper-arm acceleration"),
+    _m("a8_m_s2", "A(8)", "m/s²",
+       "daily exposure at exposure.daily_hours, ISO 5349-1 Eq. 2 (a_hv = a_hw, one axis)"),
+    _m("time_to_action_value_h", "time to the EU action value", "h",
+       "daily use after which A(8) reaches 2.5 m/s² (2002/44/EC)"),
+    _m("time_to_limit_value_h", "time to the EU limit value", "h",
+       "daily use after which A(8) reaches 5 m/s² (2002/44/EC)"),
+    _m("years_to_10pct_blanching", "years to 10 % blanching", "a",
+       "group-mean exposure years to 10 % finger blanching, ISO 5349-1 Annex C"),
+]
+
+#: name -> :class:`MetricInfo`
+METRICS: dict[str, MetricInfo] = {m.name: m for m in _ALL}
+
+
+def known_metrics() -> tuple[str, ...]:
+    """Every metric name a run may report."""
+    return tuple(METRICS)
+
+
+def metric_info(name: str) -> MetricInfo:
+    """The catalogue entry of ``name``; an unknown name gets a plain entry (its name as
+    the label, no unit), so a report never fails on a new column."""
+    return METRICS.get(name, MetricInfo(name, name, "", ""))
+
+
+def axis_label(name: str) -> str:
+    """``"handle a_hw [m/s²]"`` for a metric name."""
+    return metric_info(name).axis_label

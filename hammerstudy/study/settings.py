@@ -1,0 +1,62 @@
+"""What a job runs (config group ``study``): one simulation, a design or the thesis.
+
+Every field is declared once here, with its range; the values shared by every option
+are in ``hammerstudy/conf/study/_common.yaml`` and the Hydra schema is generated from
+this class.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+
+from ..models.validation import check_declared, declared
+
+__all__ = ["StudySettings", "STUDY_KINDS", "DESIGN_KINDS"]
+
+#: Kinds of study that run a design from a study file.
+DESIGN_KINDS = ("grid", "sobol", "morris")
+STUDY_KINDS = ("single", *DESIGN_KINDS, "chapter4")
+
+
+@dataclass(frozen=True)
+class StudySettings:
+    """The ``study.*`` keys."""
+
+    kind: str = declared("what the job runs", choices=STUDY_KINDS)
+    design: str = declared("study file: a name in the package's studies (or "
+                           "--config-dir) or a path to a .yaml file")
+    name: str = declared("study id; empty: <kind>-<design>-<hash of the study>")
+    n: int = declared("Sobol base samples N, a power of two", low=2, high=2**20)
+    second_order: bool = declared("also sample and analyse second-order Sobol indices")
+    levels: int = declared("grid levels per factor (Morris: levels of its grid)", low=2,
+                           high=64)
+    trajectories: int = declared("Morris trajectories", low=2, high=10000)
+    seed: int = declared("seed of the design and the bootstrap", low=0, high=2**32 - 1)
+    n_jobs: int = declared("worker processes (-1: all cores)", low=-1, high=256)
+    num_resamples: int = declared("bootstrap resamples of the confidence intervals",
+                                  low=10, high=100000)
+    conf_level: float = declared("confidence level of the intervals", low=0.5, high=1.0,
+                                 open_high=True)
+    impute: str = declared("what a Sobol or Morris analysis does with failed rows",
+                           choices=("none", "mean", "median"))
+    store_dir: str = declared("directory of the study stores (relative: to the working "
+                              "directory)")
+    progress: bool = declared("show a progress bar with rate and ETA")
+    executor: str = declared("where the rows run", choices=("loky", "dask"))
+    dask_address: str = declared("dask scheduler address (empty: a local cluster)")
+
+    def __post_init__(self) -> None:
+        check_declared(self, "study")
+        if self.n_jobs == 0:
+            raise ValueError("study.n_jobs = 0 is out of range: must be >= 1, or -1 for "
+                             "every core")
+        if self.name and not _STUDY_NAME.fullmatch(self.name):
+            raise ValueError(
+                f"study.name = {self.name!r} is not allowed: must be a plain directory name "
+                "(letters, digits, '.', '_', '-'; not starting with '.'), which becomes "
+                "<study.store_dir>/<study.name>"
+            )
+
+
+_STUDY_NAME = re.compile(r"[A-Za-z0-9_][A-Za-z0-9._-]{0,199}")

@@ -1,0 +1,224 @@
+"""Study files: the factors, outputs and fixed overrides of a design (``docs/studies.md``).
+
+A study file is plain YAML, found by name in the package's ``hammerstudy/studies``
+(or a ``studies/`` folder of an extra configuration directory) or given as a path::
+
+    description: ...
+    outputs: [handle_acc_hw_rms_m_s2, ...]     # metrics to analyse
+    overrides: []                              # Hydra overrides applied to every row
+    factors:
+      tool.orifice_diameter_m: {relative: [0.6, 1.5]}   # x the configured value
+      tool.speed_bpm: [1300.0, 2600.0]                  # absolute
+      tool.leak_area_m2: {low: 1e-8, high: 1e-6, scale: log}
+
+Everything is checked before a row runs: unknown fields, duplicated keys, factors
+that are not numeric parameters of the case, bounds outside a parameter's declared
+range, unknown metrics, malformed overrides. Each problem is one ``ValueError`` line
+naming the file and the entry.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from ..models.validation import field_types
+from ..sim.case import GROUPS, Case
+from ..sim.catalogue import known_metrics
+from .design import Factor, factors_from_spec
+
+__all__ = [
+    "StudyFile",
+    "load_study_file",
+    "available_study_files",
+    "design_factors",
+    "typed_row",
+    "STUDY_FILE_FIELDS",
+]
+
+#: The fields a study file may have.
+STUDY_FILE_FIELDS = ("description", "outputs", "overrides", "factors")
+
+
+@dataclass(frozen=True)
+class StudyFile:
+    """A parsed, checked study file (factors still as written: see :func:`design_factors`)."""
+
+    name: str
+    path: str
+    text: str
+    description: str
+    outputs: tuple[str, ...]
+    overrides: tuple[str, ...]
+    factors: dict
+
+
+class _UniqueKeyLoader(yaml.SafeLoader):
+    """A YAML loader that refuses a key given twice in one mapping."""
+
+
+def _construct_mapping(loader: _UniqueKeyLoader, node: yaml.MappingNode, deep: bool = False):
+    seen = set()
+    for key_node, _ in node.value:
+        key = loader.construct_object(key_node, deep=deep)
+        if key in seen:
+            raise yaml.constructor.ConstructorError(
+                None, None, f"duplicated key {key!r}", key_node.start_mark)
+        seen.add(key)
+    return loader.construct_mapping(node, deep=deep)
+
+
+_UniqueKeyLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG,
+                                 _construct_mapping)
+
+
+def _package_studies():
+    return resources.files("hammerstudy.studies")
+
+
+def available_study_files(extra_dirs: Sequence[Path] = ()) -> list[str]:
+    """Names of the study files in the package and in ``<dir>/studies`` of the extra
+    configuration directories."""
+    names = {p.name[:-5] for p in _package_studies().iterdir() if p.name.endswith(".yaml")}
+    for directory in extra_dirs:
+        names.update(p.stem for p in (Path(directory) / "studies").glob("*.yaml"))
+    return sorted(names)
+
+
+def _find(design: str, extra_dirs: Sequence[Path]) -> tuple[str, str]:
+    """(path text, YAML text) of the study file ``design`` (a name or a path)."""
+    available = ", ".join(available_study_files(extra_dirs))
+    if not design:
+        raise ValueError(f"study.design is empty: name a study file (available: {available})"
+                         " or give a path to a .yaml file")
+    if design.endswith((".yaml", ".yml")) or "/" in design:
+        path = Path(design).expanduser()
+        if not path.is_file():
+            raise ValueError(f"study.design = {design!r}: no such file (available study "
+                             f"files: {available})")
+        try:
+            return str(path), path.read_text()
+        except (OSError, UnicodeDecodeError) as error:
+            raise ValueError(f"study file {path}: cannot be read ({error})") from None
+    for directory in extra_dirs:
+        path = Path(directory) / "studies" / f"{design}.yaml"
+        if path.is_file():
+            return str(path), path.read_text()
+    packaged = _package_studies().joinpath(f"{design}.yaml")
+    if packaged.is_file():
+        return f"hammerstudy/studies/{design}.yaml", packaged.read_text()
+    raise ValueError(f"study.design = {design!r}: no study file of that name (available: "
+                     f"{available}); give a path to use your own")
+
+
+def _check_overrides(items: Any, where: str) -> tuple[str, ...]:
+    if items is None:
+        return ()
+    if not isinstance(items, list):
+        raise ValueError(f"{where}: overrides must be a list of 'key=value' strings, not "
+                         f"{type(items).__name__}")
+    for i, item in enumerate(items):
+        if not isinstance(item, str) or "=" not in item:
+            raise ValueError(f"{where}: overrides[{i}] = {item!r} is not a 'key=value' "
+                             "string (e.g. 'sim.duration_s=3')")
+    return tuple(items)
+
+
+def load_study_file(design: str, extra_dirs: Sequence[Path] = ()) -> StudyFile:
+    """Read and check the study file ``design`` (a name or a path)."""
+    path, text = _find(design, extra_dirs)
+    where = f"study file {path}"
+    try:
+        data = yaml.load(text, Loader=_UniqueKeyLoader)  # noqa: S506 - a SafeLoader subclass
+    except yaml.YAMLError as error:
+        first = " ".join(str(error).split())
+        raise ValueError(f"{where} is not valid YAML: {first}") from None
+    if not isinstance(data, dict):
+        raise ValueError(f"{where}: expected a mapping with factors and outputs")
+    unknown = sorted(set(data) - set(STUDY_FILE_FIELDS))
+    if unknown:
+        raise ValueError(f"{where}: unknown field(s) {unknown}; allowed: "
+                         f"{', '.join(STUDY_FILE_FIELDS)}")
+    outputs = data.get("outputs") or []
+    if not isinstance(outputs, list) or not all(isinstance(m, str) for m in outputs):
+        raise ValueError(f"{where}: outputs must be a list of metric names")
+    known = known_metrics()
+    for metric in outputs:
+        if metric not in known:
+            raise ValueError(f"{where}: unknown metric {metric!r} in outputs: available "
+                             f"metrics are {', '.join(known)}")
+    factors = data.get("factors")
+    if not factors:
+        raise ValueError(f"{where}: no factors")
+    if not isinstance(factors, dict):
+        raise ValueError(f"{where}: factors must be a mapping of parameter keys to ranges")
+    name = Path(path).stem
+    return StudyFile(name, path, text, str(data.get("description") or ""), tuple(outputs),
+                     _check_overrides(data.get("overrides"), where), dict(factors))
+
+
+def _field_type(case: Case, key: str) -> Any:
+    """The declared type of the parameter ``key`` (``float``, ``int``, ...)."""
+    group, _, name = key.partition(".")
+    return field_types(type(getattr(case, GROUPS[group])))[name]
+
+
+def _numeric_parameter(case: Case, key: str, where: str) -> float:
+    """The value of the numeric parameter ``key`` in ``case`` (a ValueError otherwise)."""
+    try:
+        value = case.value(key)
+    except ValueError as error:
+        raise ValueError(f"{where}: factors.{key}: {error}") from None
+    kind = _field_type(case, key)
+    if kind not in (float, int):
+        raise ValueError(f"{where}: factors.{key} is not a numeric parameter (it is "
+                         f"{getattr(kind, '__name__', kind)}); a factor varies a number")
+    return float(value)
+
+
+def design_factors(study_file: StudyFile, case: Case) -> list[Factor]:
+    """Factors with absolute bounds (``relative`` ranges times the case's value), each
+    a numeric parameter of ``case`` whose both bounds its declaration accepts."""
+    where = f"study file {study_file.path}"
+    spec = {}
+    for key, body in study_file.factors.items():
+        if not isinstance(key, str):
+            raise ValueError(f"{where}: factor key {key!r} is not a dotted parameter key")
+        nominal = _numeric_parameter(case, key, where)
+        if isinstance(body, dict) and "relative" in body:
+            scale = body["relative"]
+            if (not isinstance(scale, list) or len(scale) != 2
+                    or not all(isinstance(v, int | float) and not isinstance(v, bool)
+                               for v in scale)):
+                raise ValueError(f"{where}: factors.{key}.relative must be [low, high] "
+                                 f"factors, got {scale!r}")
+            rest = {k: v for k, v in body.items() if k != "relative"}
+            spec[key] = {"low": float(scale[0]) * nominal, "high": float(scale[1]) * nominal,
+                         **rest}
+        else:
+            spec[key] = body
+    try:
+        factors = factors_from_spec(spec)
+    except ValueError as error:
+        raise ValueError(f"{where}: {error}") from None
+    for factor in factors:
+        for bound in ("low", "high"):
+            value = getattr(factor, bound)
+            try:
+                case.with_values(typed_row(case, {factor.name: value}))
+            except ValueError as error:
+                raise ValueError(f"{where}: factors.{factor.name}.{bound} = {value:g} is not "
+                                 f"a valid value: {error}") from None
+    return factors
+
+
+def typed_row(case: Case, row: dict[str, float]) -> dict[str, Any]:
+    """A design row with the values of integer parameters rounded (grid levels and
+    samples are floats)."""
+    return {key: int(round(value)) if _field_type(case, key) is int else value
+            for key, value in row.items()}
