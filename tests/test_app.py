@@ -13,8 +13,7 @@ import pandas as pd
 import pytest
 
 from hammerstudy.app.build import build_case
-from hammerstudy.app.compose import available_options
-from hammerstudy.app.compose import compose
+from hammerstudy.app.compose import available_options, compose
 
 ROOT = Path(__file__).resolve().parents[1]
 SHORT = ["sim.duration_s=0.5", "sim.measure_s=0.2"]
@@ -60,7 +59,7 @@ def test_single_run_writes_metrics_store_and_rerun_recording(tmp_path):
     assert done.returncode == 0, done.stderr
     assert "handle_acc_hw_rms_m_s2" in done.stdout
     summary = json.loads((tmp_path / "metrics.json").read_text())
-    assert summary["regime"] in ("working", "working_modulated", "not_settled")
+    assert summary["regime"] in ("working", "sealed", "multi_impact", "skipped_blows", "no_impact")
     frame = pd.read_parquet(tmp_path / "results.parquet")
     assert len(frame) == 1 and frame["status"][0] in ("ok", "weak-regime")
     assert frame["handle_acc_hw_rms_m_s2"][0] == pytest.approx(

@@ -111,7 +111,7 @@ CORPUS = [
     C("sim-rtol-too-big", "sim.rtol=0.5", "sim.rtol", "<= 0.01"),
     C("sim-sample-rate-low", "sim.sample_rate_hz=100", "sim.sample_rate_hz", ">= 5000 Hz"),
     C("sim-method-unknown", "sim.method=euler", "sim.method", "dopri5"),
-    C("sim-initial-state-unknown", "sim.initial_state=warm", "sim.initial_state",
+    C("sim-starts-unknown", "sim.starts=[static,warm]", "sim.starts",
       "continuation"),
     C("rerun-unknown", "rerun=maybe", "rerun", "'off'", "off,", "off |", "save"),
     # ------------------------------------------------------- unknown group options

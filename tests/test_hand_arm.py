@@ -99,7 +99,8 @@ def test_section_2_6_segment_deflections(models, thesis):
 
 
 def test_one_dof_natural_frequency_and_static_closed_form(models):
-    """Table 2.4: sqrt(k1/m1)/(2 pi) ~ 30.0 Hz; static deflection F/k1 = 13.70 mm at 50 N (Table 2.6)."""
+    """Table 2.4: sqrt(k1/m1)/(2 pi) ~ 30.0 Hz; static deflection F/k1 = 13.70 mm at
+    50 N (Table 2.6)."""
     model = models[("reynolds_soedel_1dof", "none")]
     assert model.natural_frequencies_hz() == pytest.approx([np.sqrt(3.65e3 / 0.103) / 2 / np.pi])
     assert model.natural_frequencies_hz()[0] == pytest.approx(30.0, rel=0.002)
@@ -131,7 +132,8 @@ def test_rigid_hand_has_no_dynamics(models):
 
 def test_upper_arm_inertia_as_printed_is_selectable():
     """J_ua = 0.061 (as Table 2.2 prints it) moves the upper-arm rotation mode far
-    from Table 2.3's 71.33 Hz, which is why 0.0061 is the default (docs/model.md, the J_ua erratum)."""
+    from Table 2.3's 71.33 Hz, which is why 0.0061 is the default (docs/model.md, the
+    J_ua erratum)."""
     model = hand_arm_model(
         "adewusi_6dof_p50", "none", ["hav.upper_arm_inertia_kg_m2=0.061"]
     )

@@ -8,11 +8,11 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from hammerstudy.study.design import Factor, morris_design, sobol_design
 from hammerstudy.report.common import check_metrics
 from hammerstudy.report.grid import write_grid_report
 from hammerstudy.report.morris import write_morris_report
 from hammerstudy.report.sobol import interaction_share, sobol_flags, write_sobol_report
+from hammerstudy.study.design import Factor, morris_design, sobol_design
 from hammerstudy.study.runner import run_design
 from hammerstudy.study.sensitivity import (
     analyze_morris,

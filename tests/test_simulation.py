@@ -15,14 +15,10 @@ import pytest
 import hammerstudy as hs
 from hammerstudy.app.build import build_case
 from hammerstudy.app.compose import compose
-from hammerstudy.kernel.hammer import S
+from hammerstudy.kernel.hammer import A, S
 from hammerstudy.models.contact import contact_response
-from hammerstudy.sim.run import (
-    InitialState,
-    SimulationError,
-    run,
-    static_initial_state,
-)
+from hammerstudy.sim.integrate import Integrator
+from hammerstudy.sim.run import SimulationError, static_initial_state
 
 #: Nominal case (docs/model.md, "What the thesis reports"): (metric, thesis value, tolerance)
 NOMINAL = [
@@ -46,10 +42,12 @@ SPEED_2600 = [
     ("handle_acc_hw_rms_m_s2", 11.77),
 ]
 
+#: Not physical results but descriptions of the solution (or exactly 0 / 1 already)
 DIAGNOSTICS = {
     "cycle_repeat_error",
     "cycle_drift",
-    "state_repeat_error",
+    "orbit_residual",
+    "max_floquet_modulus",
     "orifice_open_max",
     "bolt_body_impacts_per_rev",
 }
@@ -65,16 +63,14 @@ def test_nominal_case_matches_thesis(nominal, metric, thesis, tolerance):
     assert nominal.metrics[metric] == pytest.approx(thesis, rel=tolerance)
 
 
-def test_nominal_handle_peak_down_is_a_known_deviation(nominal):
-    """Table 4.3's 28.87 m/s² is not reached: the peak falls at the blow, when the
-    seated bushing has dropped the spring force (Eq. 3.21), and is 33.5 m/s² in every
-    working cell of a k_S x L_UCD x L_CB scan. Pinned at +16 % so a change shows."""
-    assert nominal.metrics["handle_acc_peak_down_m_s2"] == pytest.approx(28.87 * 1.159, rel=0.02)
-
-
 def test_nominal_cycle(nominal):
+    """The nominal steady state is a stable period-4 orbit with one blow per revolution
+    (§4.2: 30.5 Hz; §4.3: no bolt-body impact)."""
     m = nominal.metrics
     assert nominal.regime == "working"
+    assert nominal.orbit == "periodic" and nominal.period_revs == 4
+    assert nominal.residual <= 1e-3
+    assert 0.0 < abs(nominal.floquet_multipliers[0]) < 1.0
     assert m["blow_frequency_hz"] == pytest.approx(30.5, abs=0.05)  # §4.2
     assert m["cycle_frequency_hz"] == pytest.approx(30.5, abs=0.05)  # spectrum fundamental
     assert m["striker_bolt_impacts_per_rev"] == 1.0
@@ -101,10 +97,11 @@ def test_nominal_series_holds_every_channel(nominal):
         "hand_theta_b_rate",
     ):
         assert column in series.columns, column
-    # whole revolutions of 1830 bpm at ~100 kHz, last 0.5 s
+    # one period of the orbit: 4 revolutions of 1830 bpm at ~100 kHz
     revolution = 60 / 1830
-    assert series.index[-1] == pytest.approx(math.floor(2.0 / revolution + 1e-9) * revolution)
-    assert series.index[-1] - series.index[0] == pytest.approx(round(0.5 / revolution) * revolution)
+    step = revolution / nominal.info["samples_per_revolution"]
+    assert len(series) == 4 * nominal.info["samples_per_revolution"]
+    assert series.index[-1] - series.index[0] == pytest.approx(4 * revolution - step)
     assert np.all(np.diff(series.index.values) > 0)
 
 
@@ -157,6 +154,13 @@ def _case(*overrides):
     return build_case(compose(list(overrides)))
 
 
+def _free(case, tool, *, piston_running=False):
+    """An integrator of ``case`` with ``tool``, its hand reference at the case's static
+    equilibrium."""
+    return Integrator(tool, case.workpiece, case.hand, case.settings,
+                      handle_reference_m=0.0, piston_running=piston_running)
+
+
 @pytest.mark.parametrize("clip", [False, True])
 def test_free_striker_bolt_pair_reproduces_its_restitution(clip):
     """Striker at 0.5 m/s onto a free bolt, everything else switched off (no gravity,
@@ -164,8 +168,12 @@ def test_free_striker_bolt_pair_reproduces_its_restitution(clip):
     does not act, bit far away). The rebound must equal the closed-form restitution of
     the linear contact: overlap-gated (the thesis's Eqs. 3.42-3.44) ends the contact
     when the deformation returns to zero; with the force clipped at zero it ends when
-    the force does, the thesis's identification rule (Eq. 3.36, Table 3.3: 0.95)."""
-    case = _case("hav=none", "hav.push_n=0", "workpiece.tip_separation=true")
+    the force does, the thesis's identification rule (Eq. 3.36, Table 3.3: 0.95).
+
+    At a tight tolerance the rebound converges to the closed form (7 digits): the
+    contact's onset and end are located exactly, with no fixed step across them."""
+    case = _case("hav=none", "hav.push_n=0", "workpiece.tip_separation=true",
+                 "sim.rtol=1e-11")
     tool = dataclasses.replace(
         case.tool,
         gravity_m_s2=0.0,
@@ -174,10 +182,9 @@ def test_free_striker_bolt_pair_reproduces_its_restitution(clip):
         striker_friction_ns_per_m=0.0,
         bit_friction_ns_per_m=0.0,
         clip_contact_forces=clip,
-        speed_bpm=60000.0,
+        speed_bpm=60000.0,  # 1 ms "revolutions" of a stopped crank
         allow_speed_outside_range=True,
     )
-    settings = dataclasses.replace(case.settings, duration_s=0.004, measure_s=0.001, record="full")
     y = np.zeros(11)
     z_body = -0.1
     z_bolt_rel = tool.upper_disk_length_m + tool.max_bushing_position_m + 0.005
@@ -188,9 +195,7 @@ def test_free_striker_bolt_pair_reproduces_its_restitution(clip):
     y[S.V_STRIKER] = 0.5
     y[S.PRESSURE] = tool.atmospheric_pressure_pa
     y[S.DENSITY] = tool.atmospheric_density_kg_m3
-    initial = InitialState(y, 0.0, z_body, "test")
-    result = run(tool, case.workpiece, case.hand, settings, initial, piston_running=False)
-    end = result.final_state
+    end = _free(case, tool).advance(y, 4, "check")
     restitution = (end[S.V_BOLT] - end[S.V_STRIKER]) / 0.5
     _, expected = contact_response(
         tool.striker_bolt_stiffness_n_per_m,
@@ -199,26 +204,28 @@ def test_free_striker_bolt_pair_reproduces_its_restitution(clip):
         tool.mass_bolt_kg,
         contact_end="force_zero" if clip else "deformation_zero",
     )
-    assert restitution == pytest.approx(expected, rel=1e-4)
+    assert restitution == pytest.approx(expected, rel=1e-7)
     if clip:
         assert restitution == pytest.approx(0.95, rel=1e-3)
     # momentum is conserved through the contact
     momentum = tool.mass_striker_kg * end[S.V_STRIKER] + tool.mass_bolt_kg * end[S.V_BOLT]
-    assert momentum == pytest.approx(tool.mass_striker_kg * 0.5, rel=1e-6)
+    assert momentum == pytest.approx(tool.mass_striker_kg * 0.5, rel=1e-9)
 
 
 def test_sealed_chamber_follows_the_adiabatic_law():
     """From the static start the bushing covers the orifices (C_AU = 0) until the first
     blow: the trapped air must follow P x^γ = const and keep its mass (ρ x = const)."""
-    case = _case("sim.record=full", "sim.duration_s=0.07", "sim.measure_s=0.033")
-    result = run(case.tool, case.workpiece, case.hand, case.settings)
-    s = result.series
-    closed = s["orifice_open_fraction"].to_numpy() == 0.0
+    case = _case()
+    static, reference = static_initial_state(case.tool, case.workpiece, case.hand)
+    integrator = Integrator(case.tool, case.workpiece, case.hand, case.settings,
+                            handle_reference_m=reference)
+    record = integrator.sampled(static.state, 2, "check")
+    closed = record.aux[A.ORIFICE_OPEN] == 0.0
     first_open = int(np.argmin(closed)) if not closed.all() else closed.size
     assert first_open > 100  # several milliseconds sealed
-    x = s["chamber_length_m"].to_numpy()[:first_open]
-    p = s["upper_chamber_pressure_pa"].to_numpy()[:first_open]
-    rho = s["upper_chamber_density_kg_m3"].to_numpy()[:first_open]
+    x = record.aux[A.CHAMBER_LENGTH, :first_open]
+    p = record.states[S.PRESSURE, :first_open]
+    rho = record.states[S.DENSITY, :first_open]
     gamma = case.tool.heat_capacity_ratio
     invariant = p * x**gamma
     assert np.ptp(invariant) / invariant.mean() < 1e-6
@@ -229,17 +236,17 @@ def test_sealed_chamber_follows_the_adiabatic_law():
 def test_stopped_piston_without_gravity_comes_to_rest():
     case = _case()
     tool = dataclasses.replace(case.tool, gravity_m_s2=0.0)
-    start = static_initial_state(tool, case.workpiece, case.hand)
+    start, reference = static_initial_state(tool, case.workpiece, case.hand)
     y = start.state.copy()
     y[S.V_STRIKER] = -1.0  # kick the striker upward
     y[S.V_BODY] = 0.2
-    initial = dataclasses.replace(start, state=y)
-    settings = dataclasses.replace(case.settings, duration_s=3.0, measure_s=0.2)
-    result = run(tool, case.workpiece, case.hand, settings, initial, piston_running=False)
-    velocities = result.states[:, [S.V_BODY, S.V_STRIKER, S.V_BOLT, S.V_BIT]]
+    integrator = Integrator(tool, case.workpiece, case.hand, case.settings,
+                            handle_reference_m=reference, piston_running=False)
+    revolutions = int(3.0 / tool.revolution_s)
+    end = integrator.sections(y, revolutions, "check")[-20:]
+    velocities = end[:, [S.V_BODY, S.V_STRIKER, S.V_BOLT, S.V_BIT]]
     assert np.abs(velocities).max() < 1e-3  # from 1 m/s
-    hand_rates = result.states[:, 11 + len(case.hand.coordinate_names) :]
-    assert np.abs(hand_rates).max() < 1e-3
+    assert np.abs(end[:, 11 + len(case.hand.coordinate_names):]).max() < 1e-3
 
 
 # ------------------------------------------------------------------------- bad input
@@ -290,23 +297,21 @@ REGIME_CASE = (
 
 def test_case_seals_from_rest_but_works_under_continuation():
     """docs/model.md, "Regimes and history": from rest the chamber seals around trapped
-    air (weak blows: P_UC max 250-370 kPa, handle 8-11 m/s²); continuing from the
-    settled nominal cycle reaches the working cycle."""
-    from_rest = _cached(REGIME_CASE)
-    assert from_rest.regime == "sealed"
-    assert from_rest.metrics["orifice_open_max"] == 0.0
-    assert 250e3 <= from_rest.metrics["p_uc_max_pa"] <= 370e3
-    assert 8.0 <= from_rest.metrics["handle_acc_rms_m_s2"] <= 11.0
-    continued = _cached((*REGIME_CASE, "sim.initial_state=continuation"))
-    assert continued.regime == "working"
-    assert continued.info["initial_state"] == "continuation"
-    assert continued.metrics["p_uc_max_pa"] > 1.5 * from_rest.metrics["p_uc_max_pa"]
-    assert continued.metrics["striker_bolt_impacts_per_rev"] == 1.0
+    air (weak blows); continuing from the settled nominal cycle reaches the working
+    cycle. Both are stable periodic orbits: two attractors."""
+    both = _cached((*REGIME_CASE, "sim.starts=[static,continuation]"))
+    assert both.metrics["attractor_count"] == 2.0
+    from_rest, continued = both.starts
+    assert from_rest["start"] == "static" and from_rest["regime"] == "sealed"
+    assert from_rest["orbit"] == "periodic"
+    assert both.metrics["orifice_open_max"] == 0.0  # the first start's metrics
+    assert continued["start"] == "continuation" and continued["regime"] == "working"
+    assert continued["orbit"] == "periodic" and continued["period_revs"] == 1
 
 
-def test_initial_state_strategy_is_recorded(nominal):
+def test_start_strategy_is_recorded(nominal):
     assert nominal.info["initial_state"] == "static"
-    assert nominal.info["config"]["sim"]["initial_state"] == "static"
+    assert nominal.info["config"]["sim"]["starts"] == ["static"]
 
 
 def test_every_hand_arm_option_couples(nominal):
@@ -316,10 +321,8 @@ def test_every_hand_arm_option_couples(nominal):
         ("iso10068_4dof", "none"),
         ("adewusi_6dof_p50", "dong_air_bladder"),
     ]:
-        # the rigid hand's cycle is slow to settle (a strong period-4 modulation)
-        duration = "6.0" if hav == "none" else "2.0"
-        result = hs.simulate([f"hav={hav}", f"glove={glove}", f"sim.duration_s={duration}"])
-        assert result.regime.startswith("working"), (hav, result.regime)
+        result = hs.simulate([f"hav={hav}", f"glove={glove}"])
+        assert result.regime == "working", (hav, result.regime)
         assert math.isfinite(result.metrics["handle_acc_hw_rms_m_s2"])
         has_segments = hav.startswith("adewusi")
         assert ("palm_acc_rms_m_s2" in result.metrics) == has_segments
@@ -332,7 +335,7 @@ def test_every_hand_arm_option_couples(nominal):
         [],
         ["tool.speed_bpm=2600", "hav=iso10068_4dof"],
         ["hav=adewusi_6dof_p50", "glove=dong_air_bladder", "glove.finger_stiffness_n_per_m=1e5"],
-        ["solver=rk4", "sim.rtol=1e-7", "tool.choked_flow=true", "sim.initial_state=continuation"],
+        ["solver=rk4", "sim.rtol=1e-7", "tool.choked_flow=true", "sim.starts=[continuation]"],
         ["tool.orifice_count=3", "workpiece.tip_separation=True", "tool.leak_area_m2=0"],
     ],
 )

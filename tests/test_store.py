@@ -71,9 +71,9 @@ def test_record_columns_and_status():
     assert rec["stat.accepted_steps"] == 1000.0
     assert json.loads(rec["overrides"]) == ["tool.speed_bpm=1500"]
     assert rec["error"] is None
-    for regime, status in [("working_modulated", "ok"), ("sealed", "weak-regime"),
+    for regime, status in [("working", "ok"), ("sealed", "weak-regime"),
                            ("no_impact", "weak-regime"), ("multi_impact", "weak-regime"),
-                           ("not_settled", "weak-regime")]:
+                           ("skipped_blows", "weak-regime")]:
         r = record_from_result(fake_result(regime=regime), study_id="s", sample_index=0)
         assert r["status"] == status
         assert r["regime"] == regime

@@ -43,14 +43,27 @@ _DEBUG = False
 _USER_ERRORS = (ValueError, SimulationError)
 
 
+def steady_state_line(result) -> str:
+    """``regime: working; steady state: periodic, 4 revolutions (residual 2.1e-04,
+    largest Floquet multiplier 0.51)``."""
+    text = f"regime: {result.regime}; steady state: {result.orbit}"
+    if result.period_revs:
+        mu = result.floquet_multipliers
+        largest = f", largest Floquet multiplier {abs(mu[0]):.2f}" if len(mu) else ""
+        text += (f", {result.period_revs} revolution{'s' if result.period_revs > 1 else ''}"
+                 f" (residual {result.residual:.1e}{largest})")
+    note = result.info.get("note")
+    return f"{text}; {note}" if note and result.orbit != "periodic" else text
+
+
 def format_metrics(
-    metrics: dict[str, float], regime: str, reference: dict[str, float] | None
+    metrics: dict[str, float], heading: str, reference: dict[str, float] | None
 ) -> str:
     """A plain-text metrics table; with ``reference``, the thesis value and our error."""
     header = f"{'metric':34s} {'ours':>14s}" + (
         f" {'thesis':>14s} {'error':>8s}" if reference else ""
     )
-    lines = [f"regime: {regime}", header]
+    lines = [heading, header]
     for name, value in metrics.items():
         line = f"{name:34s} {value:14.6g}"
         if reference and name in reference:
@@ -136,7 +149,7 @@ def _single(cfg: DictConfig, overrides: list[str], hydra_cfg) -> float:
         log.error("job %d failed: %s", index, error)
         return math.nan
     reference = nominal_thesis_values() if _is_nominal(overrides) else None
-    print(format_metrics(result.metrics, result.regime, reference))
+    print(format_metrics(result.metrics, steady_state_line(result), reference))
     print(exposure_verdict(result.metrics, case.exposure.daily_hours))
     record = record_from_result(
         result,
@@ -150,6 +163,12 @@ def _single(cfg: DictConfig, overrides: list[str], hydra_cfg) -> float:
         store.collect()
     summary = {
         "regime": result.regime,
+        "orbit": result.orbit,
+        "period_revs": result.period_revs,
+        "orbit_residual": result.residual,
+        "floquet_multipliers": [[float(m.real), float(m.imag)] for m in
+                                result.floquet_multipliers],
+        "starts": result.starts,
         "metrics": result.metrics,
         "config_hash": case.config_hash,
         "initial_state": result.initial_state.strategy,

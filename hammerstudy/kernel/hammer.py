@@ -123,7 +123,8 @@ class P(IntEnum):
     HANDLE_REF = 43  # absolute body position where the hand's deviation is zero [m]
     PISTON_RUNNING = 44  # 0.0 stops the piston (checks)
     N_HAND = 45  # number of internal hand-arm coordinates
-    SIZE = 46
+    SPIN_UP_S = 46  # crank speed ramps linearly from rest over this time [s] (0: none)
+    SIZE = 47
 
 
 class S(IntEnum):
@@ -171,7 +172,8 @@ class Switch(IntEnum):
     The contact gaps (positive in contact), where the damper force C*v appears or
     vanishes; the bushing seat (positive when seated), where the spring preload
     vanishes (Eq. 3.21); with ``clip_contact_forces`` on, the three contact forces,
-    whose reaching zero ends a contact (constant otherwise). Kinks (orifice rims,
+    whose reaching zero ends a contact (constant otherwise). The integrator keeps each
+    on one side (its *mode*) between located crossings. Kinks (orifice rims,
     ``P_UC = P_a``, the tip leaving the workpiece) are left to the error control:
     locating them cost a third more right-hand-side calls and moved no metric by more
     than 0.05 %.
@@ -189,6 +191,12 @@ class Switch(IntEnum):
 
 N_SWITCHES = int(Switch.COUNT)
 
+#: The third mode of the bushing seat: the bolt held at the seat (a sliding mode).
+SEAT_HELD = 2.0
+#: Two crossings of the bushing seat closer than this [s] mean the bolt slides along it:
+#: neither side's motion leaves the seat, so the bolt is held there (Filippov).
+SLIDE_DETECT_S = 1e-8
+
 
 class Status(IntEnum):
     """What an integrator returns."""
@@ -199,6 +207,7 @@ class Status(IntEnum):
     STEP_LIMIT = 3
     STEP_UNDERFLOW = 4
     WALL_TIME = 5
+    CHATTERING = 6
 
 
 #: One line per :class:`Status`, for error messages.
@@ -208,8 +217,9 @@ STATUS_MESSAGES = {
     Status.NOT_FINITE: "state became NaN or infinite",
     Status.STEP_LIMIT: "step limit reached (sim.max_steps)",
     Status.STEP_UNDERFLOW: "step size underflow: the error control could not resolve the "
-                           "motion away from a located switch",
+                           "motion",
     Status.WALL_TIME: "wall-time limit reached (sim.max_wall_s)",
+    Status.CHATTERING: "a switch changed side repeatedly at one instant (chattering contact)",
 }
 
 
@@ -223,8 +233,8 @@ class Counter(IntEnum):
     BOLT_BIT_ONSETS = 4
     BOLT_BODY_ONSETS = 5
     STOP_TIME_S = 6  # where the integration ended [s]
-    EVENT_RETRIES = 7  # steps cut short to land before a switch
-    SWITCH_CROSSINGS = 8  # Euler steps across a located switch
+    EVENT_RETRIES = 7  # steps redone to end at a located switch
+    SWITCH_CROSSINGS = 8  # mode changes at located switches
     SIZE = 9
 
 
@@ -252,8 +262,7 @@ class StepControl(NamedTuple):
     """Settings of :func:`integrate_dopri5`.
 
     The error of a step is ``rms(e_i / (rtol (error_scale_i + error_relative_weight_i
-    max|y_i|)))``; ``event_min_step_s`` bounds the step that crosses a located switch;
-    ``deadline`` is a ``time.perf_counter()`` value (0: none).
+    max|y_i|)))``; ``deadline`` is a ``time.perf_counter()`` value (0: none).
     """
 
     rtol: float
@@ -261,7 +270,6 @@ class StepControl(NamedTuple):
     error_relative_weight: np.ndarray
     initial_step_s: float
     max_step_s: float
-    event_min_step_s: float
     max_steps: int
     deadline: float
 
@@ -325,10 +333,14 @@ def nozzle_mass_flux(p_up, rho_up, ratio, gamma, choked):
 
 
 @nb.njit(cache=True)
-def rhs(t, y, p, hand_minv, hand_k, hand_c, dydt, aux, work):
+def rhs(t, y, p, hand_minv, hand_k, hand_c, mode, dydt, aux, work):
     """Time derivative of the state, Wang (2014) Eqs. 3.1-3.29 with the hand of Ch. 2.
 
-    Writes ``dydt`` and the derived quantities ``aux`` (indexed by :class:`A`);
+    ``mode`` (indexed by :class:`Switch`, 1.0 on the positive side) says which
+    branch each jump is on: which contacts are closed, whether the bushing is seated.
+    Within a mode the right-hand side is smooth; the integrator changes the mode only
+    at a located switch (:func:`integrate_dopri5`). Writes ``dydt`` and the derived
+    quantities ``aux`` (indexed by :class:`A`);
     ``work`` is scratch space of at least the hand's size.
     """
     n = hand_minv.shape[0]
@@ -352,16 +364,25 @@ def rhs(t, y, p, hand_minv, hand_k, hand_c, dydt, aux, work):
         omega = p[P.OMEGA]
     else:
         omega = 0.0
-    theta = omega * t + p[P.CRANK_PHASE]
+    ramp = p[P.SPIN_UP_S]
+    if ramp > 0.0 and t < ramp:  # a motor starting: the speed ramps up from rest
+        crank_speed = omega * t / ramp
+        theta = 0.5 * omega * t * t / ramp + p[P.CRANK_PHASE]
+    else:
+        crank_speed = omega
+        theta = omega * (t - 0.5 * ramp) + p[P.CRANK_PHASE]
     s = math.sin(theta)
     c = math.cos(theta)
     root = math.sqrt(l_rod * l_rod - r * r * s * s)
     z_pc = root - r * c
-    v_pc = omega * r * s * (1.0 - r * c / root)
+    v_pc = crank_speed * r * s * (1.0 - r * c / root)
 
-    # Control bushing on the upper control disk or seated, Eq. 3.3; spring, Eq. 3.21
+    # Control bushing on the upper control disk or seated, Eq. 3.3; spring, Eq. 3.21.
+    # Held (SEAT_HELD): the disk rests on the seated bushing and the bolt stays at the
+    # seat with the force the spring preload shares out, found below (Filippov).
     z_cbc_free = z_bc - p[P.L_UCD]
-    if z_cbc_free < p[P.L_CBC_MAX]:
+    seat = mode[Switch.BUSHING_SEAT]
+    if seat < 0.5:
         z_cbc = z_cbc_free
         f_spring = p[P.F_S_MIN] + p[P.K_S] * (p[P.L_CBC_MAX] - z_cbc_free)
     else:
@@ -422,26 +443,20 @@ def rhs(t, y, p, hand_minv, hand_k, hand_c, dydt, aux, work):
         ) * mdot_out / (a_uc * x_safe)
     drho = density / x_safe * volume_rate_term - mdot_out / (a_uc * x_safe)
 
-    # Contact pairs, Eqs. 3.30-3.44: linear spring-damper, active while compressed
-    clip = p[P.CLIP] > 0.5
+    # Contact pairs, Eqs. 3.30-3.44: linear spring-damper, active while compressed (and,
+    # with clip_contact_forces, while the force is compressive: the force switches)
     f_sb = 0.0
-    gap_sb = z_sc - z_bc + p[P.L_BS_MIN]
-    if gap_sb > 0.0:
+    if mode[Switch.STRIKER_BOLT_GAP] > 0.5 and mode[Switch.STRIKER_BOLT_FORCE] > 0.5:
+        gap_sb = z_sc - z_bc + p[P.L_BS_MIN]
         f_sb = p[P.K_SB] * gap_sb + p[P.C_SB] * (v_sc - v_bc)
-        if clip and f_sb < 0.0:
-            f_sb = 0.0
     f_bt = 0.0
-    gap_bt = z_bc - z_tc + p[P.L_TB_MIN]
-    if gap_bt > 0.0:
+    if mode[Switch.BOLT_BIT_GAP] > 0.5 and mode[Switch.BOLT_BIT_FORCE] > 0.5:
+        gap_bt = z_bc - z_tc + p[P.L_TB_MIN]
         f_bt = p[P.K_BT] * gap_bt + p[P.C_BT] * (v_bc - v_tc)
-        if clip and f_bt < 0.0:
-            f_bt = 0.0
     f_cb = 0.0
-    gap_cb = p[P.L_BC_MIN] - z_bc
-    if gap_cb > 0.0:
+    if mode[Switch.BOLT_BODY_GAP] > 0.5 and mode[Switch.BOLT_BODY_FORCE] > 0.5:
+        gap_cb = p[P.L_BC_MIN] - z_bc
         f_cb = p[P.K_CB] * gap_cb - p[P.C_CB] * v_bc
-        if clip and f_cb < 0.0:
-            f_cb = 0.0
 
     # Workpiece, Eqs. 3.27-3.29: K_E in series with K_P || C_P
     z_e = y[S.Z_PLASTIC]
@@ -477,18 +492,14 @@ def rhs(t, y, p, hand_minv, hand_k, hand_c, dydt, aux, work):
     pressure_force = (pressure - p_a) * a_uc
 
     # Equations of motion, Eqs. 3.18 and 3.24-3.26 (absolute accelerations)
-    a_body = (
-        p[P.BODY_MASS_ONLY] * g
-        + p[P.F_PUSH]
-        + f_dh
-        - f_cb
-        - f_spring
-        + f_ft
-        + f_fs
-        - pressure_force
-    ) / p[P.M_C]
+    body_force = p[P.BODY_MASS_ONLY] * g + p[P.F_PUSH] + f_dh - f_cb + f_ft + f_fs - pressure_force
+    bolt_force = p[P.M_B] * g + f_sb + f_cb - f_bt
+    if seat > SEAT_HELD - 0.5:  # the spring force that keeps the bolt with the body
+        f_spring = (body_force / p[P.M_C] - bolt_force / p[P.M_B]) / (
+            1.0 / p[P.M_B] + 1.0 / p[P.M_C])
+    a_body = (body_force - f_spring) / p[P.M_C]
     a_striker = (p[P.M_S] * g + pressure_force - f_fs - f_sb) / p[P.M_S]
-    a_bolt = (p[P.M_B] * g + f_spring + f_sb + f_cb - f_bt) / p[P.M_B]
+    a_bolt = (bolt_force + f_spring) / p[P.M_B]
     a_bit = (p[P.M_T] * g + f_bt - f_ft - f_tg) / p[P.M_T]
 
     dydt[S.Z_BODY] = v_c
@@ -521,9 +532,8 @@ def rhs(t, y, p, hand_minv, hand_k, hand_c, dydt, aux, work):
 
 @nb.njit(cache=True)
 def switches(y, p, sw):
-    """The switching functions (:class:`Switch`) at state ``y``. The integrator lands a
-    step just before the first sign change and crosses it with a step of at most
-    ``event_min_step_s`` (see :func:`integrate_dopri5`)."""
+    """The switching functions (:class:`Switch`) at state ``y`` (see
+    :func:`integrate_dopri5` for how their crossings are located)."""
     z_c = y[S.Z_BODY]
     z_bc = y[S.Z_BOLT] - z_c
     sw[Switch.STRIKER_BOLT_GAP] = (y[S.Z_STRIKER] - z_c) - z_bc + p[P.L_BS_MIN]
@@ -615,24 +625,40 @@ def _dense(r1, r2, r3, r4, r5, theta, out):
 
 
 @nb.njit(cache=True, inline="always")
-def _count_onsets(sw_old, sw_new, t_new, y_new, record):
+def _mode_from_signs(sw, mode):
+    for k in range(N_SWITCHES):
+        mode[k] = 1.0 if sw[k] > 0.0 else 0.0
+
+
+@nb.njit(cache=True, inline="always")
+def _flip(k, t, y, mode, record):
+    """Change switch ``k``'s branch at time ``t``, state ``y``; count contact onsets."""
+    mode[k] = 1.0 - mode[k]
+    if mode[k] > 0.5 and t > record.count_from_s:
+        _count_onset(k, t, y, record)
+
+
+@nb.njit(cache=True, inline="always")
+def _count_onset(k, t, y, record):
+    """Count a contact closing (switch ``k`` to its positive side) at ``t``; keep the
+    time and the striker's velocity of a striker-bolt onset."""
     counters = record.counters
-    if sw_old[Switch.STRIKER_BOLT_GAP] <= 0.0 < sw_new[Switch.STRIKER_BOLT_GAP]:
-        k = int(counters[Counter.STRIKER_BOLT_ONSETS])
-        if k < record.onset_times.shape[0]:
-            record.onset_times[k] = t_new
-            record.onset_velocities[k] = y_new[S.V_STRIKER]
+    if k == Switch.STRIKER_BOLT_GAP:
+        n = int(counters[Counter.STRIKER_BOLT_ONSETS])
+        if n < record.onset_times.shape[0]:
+            record.onset_times[n] = t
+            record.onset_velocities[n] = y[S.V_STRIKER]
         counters[Counter.STRIKER_BOLT_ONSETS] += 1.0
-    if sw_old[Switch.BOLT_BIT_GAP] <= 0.0 < sw_new[Switch.BOLT_BIT_GAP]:
+    elif k == Switch.BOLT_BIT_GAP:
         counters[Counter.BOLT_BIT_ONSETS] += 1.0
-    if sw_old[Switch.BOLT_BODY_GAP] <= 0.0 < sw_new[Switch.BOLT_BODY_GAP]:
+    elif k == Switch.BOLT_BODY_GAP:
         counters[Counter.BOLT_BODY_ONSETS] += 1.0
 
 
 @nb.njit(cache=True)
-def _sample(t, y, model, j, record, dy, aux, work):
+def _sample(t, y, model, mode, j, record, dy, aux, work):
     rhs(t, y, model.parameters, model.hand_inverse_mass, model.hand_stiffness,
-        model.hand_damping, dy, aux, work)
+        model.hand_damping, mode, dy, aux, work)
     for i in range(y.shape[0]):
         record.states[i, j] = y[i]
         record.derivatives[i, j] = dy[i]
@@ -640,18 +666,119 @@ def _sample(t, y, model, j, record, dy, aux, work):
         record.aux[i, j] = aux[i]
 
 
+#: Switch times are located to this [s] on the dense output (about 4 ulp of t = 1 s).
+EVENT_TIME_TOLERANCE_S = 1e-15
+#: After a switch changes mode, its next crossing is looked for from this much later
+#: [s]: the motion has left the switch by rounding's reach (1e-12 s at 0.01 m/s is
+#: 1e-14 m), and a return within it counts as immediate.
+LEAVE_SWITCH_S = 1e-12
+#: Zero-length mode changes allowed at one instant before the run fails as chattering.
+MAX_FLIPS_AT_ONE_INSTANT = 8
+
+
+@nb.njit(cache=True, inline="always")
+def _held_margin(f_spring, p):
+    """How far the held bolt's seat force is inside (0, (F_S)min) [N]; the bushing
+    seat's switching function while held."""
+    return min(f_spring, p[P.F_S_MIN] - f_spring)
+
+
+@nb.njit(cache=True)
+def _switch_at(k, t, y, model, mode, sw, dy, aux, work):
+    """Switch ``k``'s function at ``(t, y)`` in ``mode`` (the held seat's comes from
+    the right-hand side's seat force)."""
+    p = model.parameters
+    if k == Switch.BUSHING_SEAT and mode[k] > SEAT_HELD - 0.5:
+        rhs(t, y, p, model.hand_inverse_mass, model.hand_stiffness, model.hand_damping,
+            mode, dy, aux, work)
+        return _held_margin(aux[A.F_SPRING], p)
+    switches(y, p, sw)
+    return sw[k]
+
+
+@nb.njit(cache=True)
+def _locate(k, t, h, lo, y, r2, r3, r4, r5, f_lo, f_hi, model, mode, yint, sw, dy, aux,
+            work):
+    """The last dense-output fraction of the step on the old side of switch ``k`` in
+    ``(lo, 1]`` (``f_lo`` its value at ``lo``; Illinois regula falsi to
+    :data:`EVENT_TIME_TOLERANCE_S`)."""
+    hi = 1.0
+    side = 0
+    for _ in range(80):
+        if (hi - lo) * h <= EVENT_TIME_TOLERANCE_S:
+            break
+        th = (lo * f_hi - hi * f_lo) / (f_hi - f_lo)
+        if not (lo < th < hi):
+            th = 0.5 * (lo + hi)
+        _dense(y, r2, r3, r4, r5, th, yint)
+        f_mid = _switch_at(k, t + th * h, yint, model, mode, sw, dy, aux, work)
+        if (f_mid > 0.0) == (f_lo > 0.0):
+            lo, f_lo = th, f_mid
+            if side == -1:
+                f_hi *= 0.5
+            side = -1
+        else:
+            hi, f_hi = th, f_mid
+            if side == 1:
+                f_lo *= 0.5
+            side = 1
+    return lo
+
+
+@nb.njit(cache=True, inline="always")
+def _switches_in_mode(y, p, mode, aux, sw, changed):
+    """The switching functions at ``y`` just after switch ``changed`` changed mode:
+    that one sits at ~0 and is put on its new mode's side; a held seat's is its force
+    margin (``aux`` holds the right-hand side's values at ``y``)."""
+    switches(y, p, sw)
+    if changed != Switch.BUSHING_SEAT or mode[changed] < SEAT_HELD - 0.5:
+        sw[changed] = 1e-300 if mode[changed] > 0.5 else -1e-300
+    if mode[Switch.BUSHING_SEAT] > SEAT_HELD - 0.5:
+        sw[Switch.BUSHING_SEAT] = _held_margin(aux[A.F_SPRING], p)
+
+
+@nb.njit(cache=True)
+def _change_mode(k, t, y, model, mode, record, last_seat_s, dy, aux, work):
+    """The switch ``k`` is crossed at ``(t, y)``: change its mode (the bushing seat:
+    lifted, seated or held) and count contact onsets; returns the time of the last
+    seat change. May move the bolt onto the seat when it starts being held."""
+    p = model.parameters
+    if k != Switch.BUSHING_SEAT:
+        _flip(k, t, y, mode, record)
+        return last_seat_s
+    if mode[k] > SEAT_HELD - 0.5:  # leaving the held mode: to the side the force says
+        rhs(t, y, p, model.hand_inverse_mass, model.hand_stiffness, model.hand_damping,
+            mode, dy, aux, work)
+        mode[k] = 1.0 if aux[A.F_SPRING] <= 0.5 * p[P.F_S_MIN] else 0.0
+        return t
+    if t - last_seat_s < SLIDE_DETECT_S:  # back at once: does the seat hold the bolt?
+        previous = mode[k]
+        mode[k] = SEAT_HELD
+        rhs(t, y, p, model.hand_inverse_mass, model.hand_stiffness, model.hand_damping,
+            mode, dy, aux, work)
+        if 0.0 < aux[A.F_SPRING] < p[P.F_S_MIN]:
+            y[S.Z_BOLT] = y[S.Z_BODY] + p[P.L_UCD] + p[P.L_CBC_MAX]
+            y[S.V_BOLT] = y[S.V_BODY]
+            return t
+        mode[k] = previous
+    mode[k] = 1.0 - mode[k]
+    return t
+
+
 @nb.njit(cache=True)
 def integrate_dopri5(y0, t0, model, control, record):
     """Integrate from ``t0`` to the last sample time of ``record`` (a :class:`Record`)
     with the adaptive Dormand-Prince 5(4) pair; returns a :class:`Status`.
 
-    ``model`` is a :class:`Model`, ``control`` a :class:`StepControl`. A step over which
-    a switching function changes sign is shortened to end just before the first change
-    (located on the dense output by Illinois regula falsi); the switch is then crossed
-    by an explicit Euler step of at most ``control.event_min_step_s`` (exact to
-    O(h * jump) ~ 1e-7 m/s, for one RHS call instead of six). That is the only step
-    taken without error control: a step the error control shrinks below
-    ``MIN_STEP_S`` anywhere else ends the run with ``Status.STEP_UNDERFLOW``.
+    ``model`` is a :class:`Model`, ``control`` a :class:`StepControl`. The right-hand
+    side is evaluated in a fixed *mode* (which contacts are closed, whether the bushing
+    is seated; :func:`rhs`), so every step integrates a smooth system. When a step ends
+    with a switching function on the other side of its mode, the first crossing is
+    located on the dense output to :data:`EVENT_TIME_TOLERANCE_S`, the step is redone
+    to end there, and the mode changes at that instant; the state is continuous across
+    a switch (only its derivative jumps), so nothing else changes. No step is taken
+    without error control: a step the control shrinks below ``MIN_STEP_S`` ends the run
+    with ``Status.STEP_UNDERFLOW``.
     """
     p = model.parameters
     minv = model.hand_inverse_mass
@@ -660,7 +787,6 @@ def integrate_dopri5(y0, t0, model, control, record):
     rtol = control.rtol
     scale = control.error_scale
     rel_weight = control.error_relative_weight
-    h_event_min = control.event_min_step_s
     counters = record.counters
     ns = y0.shape[0]
     n_out = record.states.shape[1]
@@ -689,21 +815,27 @@ def integrate_dopri5(y0, t0, model, control, record):
     sw_old = np.empty(N_SWITCHES)
     sw_new = np.empty(N_SWITCHES)
     sw_mid = np.empty(N_SWITCHES)
+    mode = np.empty(N_SWITCHES)
 
     y = y0.copy()
     t = t0
-    rhs(t, y, p, minv, hk, hc, k1, aux, work)
-    counters[Counter.RHS_CALLS] += 1
     switches(y, p, sw_old)
+    _mode_from_signs(sw_old, mode)
+    rhs(t, y, p, minv, hk, hc, mode, k1, aux, work)
+    counters[Counter.RHS_CALLS] += 1
+    last_seat_s = -1.0  # when the bushing seat last changed mode
+    changed = -1  # the switch that last changed mode, and when
+    t_changed = -1.0
     j = 0
     while j < n_out and t_out0 + j * dt_out <= t + 1e-15:
         if abs(t_out0 + j * dt_out - t) <= 1e-15:
-            _sample(t, y, model, j, record, dy, aux, work)
+            _sample(t, y, model, mode, j, record, dy, aux, work)
         j += 1
 
     h = min(control.initial_step_s, control.max_step_s)
     h_resume = -1.0  # step proposal saved while a step is cut short at a switch
-    crossing = False  # the next step crosses a located switch
+    pending = -1  # the switch at which the current (shortened) step ends
+    flips_here = 0  # zero-length mode changes at the current instant
     last_rejected = False
     err_old = 1e-4
     steps = 0
@@ -722,117 +854,105 @@ def integrate_dopri5(y0, t0, model, control, record):
         if t + h >= t_end - end_slack:
             h = t_end - t
             final = True
-        if h < MIN_STEP_S and not crossing:
+        if h < MIN_STEP_S:
             counters[Counter.STOP_TIME_S] = t
             return Status.STEP_UNDERFLOW
-        if crossing:
-            for i in range(ns):
-                ynew[i] = y[i] + h * k1[i]
-            rhs(t + h, ynew, p, minv, hk, hc, k7, aux, work)
-            counters[Counter.RHS_CALLS] += 1
-            counters[Counter.SWITCH_CROSSINGS] += 1
-            err = 0.0
-            for i in range(ns):
-                r2[i] = ynew[i] - y[i]
-                r3[i] = 0.0
-                r4[i] = r2[i] - h * k7[i]
-                r5[i] = 0.0
-            switches(ynew, p, sw_new)
-        else:
-            for i in range(ns):
-                ytmp[i] = y[i] + h * A21 * k1[i]
-            rhs(t + C2 * h, ytmp, p, minv, hk, hc, k2, aux, work)
-            for i in range(ns):
-                ytmp[i] = y[i] + h * (A31 * k1[i] + A32 * k2[i])
-            rhs(t + C3 * h, ytmp, p, minv, hk, hc, k3, aux, work)
-            for i in range(ns):
-                ytmp[i] = y[i] + h * (A41 * k1[i] + A42 * k2[i] + A43 * k3[i])
-            rhs(t + C4 * h, ytmp, p, minv, hk, hc, k4, aux, work)
-            for i in range(ns):
-                ytmp[i] = y[i] + h * (A51 * k1[i] + A52 * k2[i] + A53 * k3[i] + A54 * k4[i])
-            rhs(t + C5 * h, ytmp, p, minv, hk, hc, k5, aux, work)
-            for i in range(ns):
-                ytmp[i] = y[i] + h * (
-                    A61 * k1[i] + A62 * k2[i] + A63 * k3[i] + A64 * k4[i] + A65 * k5[i]
-                )
-            rhs(t + h, ytmp, p, minv, hk, hc, k6, aux, work)
-            for i in range(ns):
-                ynew[i] = y[i] + h * (
-                    A71 * k1[i] + A73 * k3[i] + A74 * k4[i] + A75 * k5[i] + A76 * k6[i]
-                )
-            rhs(t + h, ynew, p, minv, hk, hc, k7, aux, work)
-            counters[Counter.RHS_CALLS] += 6
-            err = 0.0
-            for i in range(ns):
-                e = h * (
-                    E1 * k1[i] + E3 * k3[i] + E4 * k4[i] + E5 * k5[i] + E6 * k6[i] + E7 * k7[i]
-                )
-                sc = rtol * (scale[i] + rel_weight[i] * max(abs(y[i]), abs(ynew[i])))
-                err += (e / sc) ** 2
-            err = math.sqrt(err / ns)
-            if not (err == err):  # NaN in the trial step: treat as a failed step
-                err = 1e10
-            if err > 1.0:
-                h *= max(0.2, 0.9 * err**-0.2)
-                last_rejected = True
-                counters[Counter.REJECTED] += 1
-                continue
+        for i in range(ns):
+            ytmp[i] = y[i] + h * A21 * k1[i]
+        rhs(t + C2 * h, ytmp, p, minv, hk, hc, mode, k2, aux, work)
+        for i in range(ns):
+            ytmp[i] = y[i] + h * (A31 * k1[i] + A32 * k2[i])
+        rhs(t + C3 * h, ytmp, p, minv, hk, hc, mode, k3, aux, work)
+        for i in range(ns):
+            ytmp[i] = y[i] + h * (A41 * k1[i] + A42 * k2[i] + A43 * k3[i])
+        rhs(t + C4 * h, ytmp, p, minv, hk, hc, mode, k4, aux, work)
+        for i in range(ns):
+            ytmp[i] = y[i] + h * (A51 * k1[i] + A52 * k2[i] + A53 * k3[i] + A54 * k4[i])
+        rhs(t + C5 * h, ytmp, p, minv, hk, hc, mode, k5, aux, work)
+        for i in range(ns):
+            ytmp[i] = y[i] + h * (
+                A61 * k1[i] + A62 * k2[i] + A63 * k3[i] + A64 * k4[i] + A65 * k5[i]
+            )
+        rhs(t + h, ytmp, p, minv, hk, hc, mode, k6, aux, work)
+        for i in range(ns):
+            ynew[i] = y[i] + h * (
+                A71 * k1[i] + A73 * k3[i] + A74 * k4[i] + A75 * k5[i] + A76 * k6[i]
+            )
+        rhs(t + h, ynew, p, minv, hk, hc, mode, k7, aux, work)
+        counters[Counter.RHS_CALLS] += 6
+        err = 0.0
+        for i in range(ns):
+            e = h * (E1 * k1[i] + E3 * k3[i] + E4 * k4[i] + E5 * k5[i] + E6 * k6[i] + E7 * k7[i])
+            sc = rtol * (scale[i] + rel_weight[i] * max(abs(y[i]), abs(ynew[i])))
+            err += (e / sc) ** 2
+        err = math.sqrt(err / ns)
+        if not (err == err):  # NaN in the trial step: treat as a failed step
+            err = 1e10
+        if err > 1.0:
+            h *= max(0.2, 0.9 * err**-0.2)
+            last_rejected = True
+            pending = -1  # the shortened step no longer ends at the switch
+            counters[Counter.REJECTED] += 1
+            continue
 
-            # dense-output coefficients (also used to locate switches)
-            for i in range(ns):
-                r2[i] = ynew[i] - y[i]
-                r3[i] = h * k1[i] - r2[i]
-                r4[i] = r2[i] - h * k7[i] - r3[i]
-                r5[i] = h * (
-                    D1 * k1[i] + D3 * k3[i] + D4 * k4[i] + D5 * k5[i] + D6 * k6[i] + D7 * k7[i]
-                )
-            switches(ynew, p, sw_new)
-            # Locate the first switch on the dense output (Illinois regula falsi) and land
-            # just *before* it: the right-hand side jumps there (a contact releasing under
-            # damper tension drops C*v to zero, the seating bushing drops the spring
-            # preload), and a step ending past the jump would see the new branch in its
-            # last stages. The switch is then crossed by a step of at most h_event_min.
-            before_first = 2.0
-            after_first = 2.0
-            for k in range(N_SWITCHES):
-                if (sw_old[k] > 0.0) != (sw_new[k] > 0.0):
-                    lo, hi = 0.0, 1.0
-                    f_lo, f_hi = sw_old[k], sw_new[k]
-                    side = 0
-                    for _ in range(8):
-                        th = (lo * f_hi - hi * f_lo) / (f_hi - f_lo)
-                        _dense(y, r2, r3, r4, r5, th, yint)
-                        switches(yint, p, sw_mid)
-                        f_mid = sw_mid[k]
-                        if (f_mid > 0.0) == (f_lo > 0.0):
-                            lo, f_lo = th, f_mid
-                            if side == -1:
-                                f_hi *= 0.5
-                            side = -1
-                        else:
-                            hi, f_hi = th, f_mid
-                            if side == 1:
-                                f_lo *= 0.5
-                            side = 1
-                        if (hi - lo) * h < h_event_min:
-                            break
-                    if hi < after_first:
-                        after_first = hi
-                        before_first = lo
-            if after_first <= 1.0:
-                if before_first * h > h_event_min:
-                    h_cut = before_first * h  # land just before the switch
-                    cross_next = False
-                else:
-                    h_cut = after_first * h + h_event_min  # the switch is right here: cross
-                    cross_next = True
-                if h_cut < h * (1.0 - 1e-6):
-                    if h_resume < 0.0:
-                        h_resume = h
-                    h = h_cut
-                    crossing = cross_next
-                    counters[Counter.EVENT_RETRIES] += 1
-                    continue
+        # dense-output coefficients (also used to locate switches)
+        for i in range(ns):
+            r2[i] = ynew[i] - y[i]
+            r3[i] = h * k1[i] - r2[i]
+            r4[i] = r2[i] - h * k7[i] - r3[i]
+            r5[i] = h * (
+                D1 * k1[i] + D3 * k3[i] + D4 * k4[i] + D5 * k5[i] + D6 * k6[i] + D7 * k7[i]
+            )
+        switches(ynew, p, sw_new)
+        if mode[Switch.BUSHING_SEAT] > SEAT_HELD - 0.5:  # aux holds the values at ynew
+            sw_new[Switch.BUSHING_SEAT] = _held_margin(aux[A.F_SPRING], p)
+        # the first switching function that ends the step on the other side of its mode
+        first = 2.0
+        first_k = -1
+        for k in range(N_SWITCHES):
+            if k == pending or (sw_new[k] > 0.0) == (mode[k] > 0.5):
+                continue
+            lo = 0.0
+            f_lo = sw_old[k]
+            if k == changed and t == t_changed:
+                # this switch changed mode here, where its function is ~0 and may still
+                # sit on the old side by rounding: look for its next crossing from a
+                # moment later, once the motion has left the switch
+                lo = min(LEAVE_SWITCH_S / h, 0.5)
+                _dense(y, r2, r3, r4, r5, lo, yint)
+                f_lo = _switch_at(k, t + lo * h, yint, model, mode, sw_mid, dy, aux, work)
+            if (f_lo > 0.0) == (sw_new[k] > 0.0):
+                th = 0.0  # across already: the motion returns to the old side at once
+            else:
+                th = _locate(k, t, h, lo, y, r2, r3, r4, r5, f_lo, sw_new[k], model, mode,
+                             yint, sw_mid, dy, aux, work)
+            if th < first:
+                first = th
+                first_k = k
+        if first_k >= 0:
+            if first * h <= EVENT_TIME_TOLERANCE_S:
+                # the switch is at the step start: change its mode now, retry the step
+                flips_here += 1
+                if flips_here > MAX_FLIPS_AT_ONE_INSTANT:
+                    counters[Counter.STOP_TIME_S] = t
+                    return Status.CHATTERING
+                last_seat_s = _change_mode(first_k, t, y, model, mode, record, last_seat_s,
+                                           dy, aux, work)
+                changed, t_changed = first_k, t
+                counters[Counter.SWITCH_CROSSINGS] += 1
+                rhs(t, y, p, minv, hk, hc, mode, k1, aux, work)
+                counters[Counter.RHS_CALLS] += 1
+                if t > t_count0:
+                    _track_peaks(k1, aux, record.peaks)
+                _switches_in_mode(y, p, mode, aux, sw_old, first_k)
+                pending = -1
+                continue
+            if h_resume < 0.0:
+                h_resume = h
+            h = first * h
+            pending = first_k
+            counters[Counter.EVENT_RETRIES] += 1
+            continue
 
         # accept
         for i in range(ns):
@@ -844,26 +964,38 @@ def integrate_dopri5(y0, t0, model, control, record):
             return Status.NONPHYSICAL
         t_new = t_end if final else t + h
         if t_new > t_count0:
-            _count_onsets(sw_old, sw_new, t_new, ynew, record)
-            # k7 and aux hold the values at the step end: steps land just before the
-            # jumps, so this catches the extremes the sampling grid may fall beside
+            # k7 and aux hold the values at the step end, before any switch there: steps
+            # end at the switches, so this catches the extremes the grid falls beside
             _track_peaks(k7, aux, record.peaks)
         while j < n_out and t_out0 + j * dt_out <= t_new * (1.0 + 1e-15):
             tj = t_out0 + j * dt_out
             theta = (tj - t) / h
             _dense(y, r2, r3, r4, r5, theta, yint)
-            _sample(tj, yint, model, j, record, dy, aux, work)
+            _sample(tj, yint, model, mode, j, record, dy, aux, work)
             if tj >= t_count0:
                 _track_peaks(dy, aux, record.peaks)
             j += 1
         counters[Counter.ACCEPTED] += 1
         t = t_new
-        crossing = False
         for i in range(ns):
             y[i] = ynew[i]
-            k1[i] = k7[i]
         for k in range(N_SWITCHES):
             sw_old[k] = sw_new[k]
+        if pending >= 0:
+            last_seat_s = _change_mode(pending, t, y, model, mode, record, last_seat_s, dy,
+                                       aux, work)
+            changed, t_changed = pending, t
+            counters[Counter.SWITCH_CROSSINGS] += 1
+            rhs(t, y, p, minv, hk, hc, mode, k1, aux, work)
+            counters[Counter.RHS_CALLS] += 1
+            if t > t_count0:
+                _track_peaks(k1, aux, record.peaks)
+            _switches_in_mode(y, p, mode, aux, sw_old, pending)
+            pending = -1
+        else:
+            for i in range(ns):
+                k1[i] = k7[i]
+        flips_here = 0
         # PI step-size control (Hairer, Nørsett & Wanner 1993, §IV.2; DOPRI5's beta = 0.04)
         fac = min(10.0, max(0.2, 0.9 * max(err, 1e-10) ** -0.17 * err_old**0.04))
         err_old = max(err, 1e-4)
@@ -885,7 +1017,9 @@ def integrate_rk4(y0, t0, model, steps_per_sample, deadline, record):
     returns a :class:`Status`.
 
     ``record.first_sample_s - t0`` must be a whole number of samples. A cross-check of
-    the adaptive solver (the thesis integrated with 1e-6 s steps, §3.3.3).
+    the adaptive solver (the thesis integrated with 1e-6 s steps, §3.3.3): every stage
+    takes its mode from the signs of the switching functions at its own state, as a
+    fixed-step method without switch location does.
     """
     p = model.parameters
     minv = model.hand_inverse_mass
@@ -908,29 +1042,41 @@ def integrate_rk4(y0, t0, model, steps_per_sample, deadline, record):
     k4 = np.empty(ns)
     ytmp = np.empty(ns)
     dy = np.empty(ns)
-    sw_old = np.empty(N_SWITCHES)
-    sw_new = np.empty(N_SWITCHES)
+    sw = np.empty(N_SWITCHES)
+    mode = np.empty(N_SWITCHES)
+    mode_old = np.empty(N_SWITCHES)
     y = y0.copy()
-    switches(y, p, sw_old)
+    switches(y, p, sw)
+    _mode_from_signs(sw, mode)
+    for k in range(N_SWITCHES):
+        mode_old[k] = mode[k]
     if n_lead == 0:
-        _sample(t0, y, model, 0, record, dy, aux, work)
+        _sample(t0, y, model, mode, 0, record, dy, aux, work)
     for step in range(n_total):
         t = t0 + step * h
         if deadline > 0.0 and (step & 65535) == 0 and _past(deadline):
             counters[Counter.STOP_TIME_S] = t
             return Status.WALL_TIME
-        rhs(t, y, p, minv, hk, hc, k1, aux, work)
+        switches(y, p, sw)
+        _mode_from_signs(sw, mode)
+        rhs(t, y, p, minv, hk, hc, mode, k1, aux, work)
         if t >= t_count0:
             _track_peaks(k1, aux, record.peaks)
         for i in range(ns):
             ytmp[i] = y[i] + 0.5 * h * k1[i]
-        rhs(t + 0.5 * h, ytmp, p, minv, hk, hc, k2, aux, work)
+        switches(ytmp, p, sw)
+        _mode_from_signs(sw, mode)
+        rhs(t + 0.5 * h, ytmp, p, minv, hk, hc, mode, k2, aux, work)
         for i in range(ns):
             ytmp[i] = y[i] + 0.5 * h * k2[i]
-        rhs(t + 0.5 * h, ytmp, p, minv, hk, hc, k3, aux, work)
+        switches(ytmp, p, sw)
+        _mode_from_signs(sw, mode)
+        rhs(t + 0.5 * h, ytmp, p, minv, hk, hc, mode, k3, aux, work)
         for i in range(ns):
             ytmp[i] = y[i] + h * k3[i]
-        rhs(t + h, ytmp, p, minv, hk, hc, k4, aux, work)
+        switches(ytmp, p, sw)
+        _mode_from_signs(sw, mode)
+        rhs(t + h, ytmp, p, minv, hk, hc, mode, k4, aux, work)
         for i in range(ns):
             y[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
         counters[Counter.RHS_CALLS] += 4
@@ -940,14 +1086,16 @@ def integrate_rk4(y0, t0, model, steps_per_sample, deadline, record):
             if not (y[i] - y[i] == 0.0):
                 counters[Counter.STOP_TIME_S] = t_new
                 return Status.NOT_FINITE
-        switches(y, p, sw_new)
-        if t_new > t_count0:
-            _count_onsets(sw_old, sw_new, t_new, y, record)
+        switches(y, p, sw)
+        _mode_from_signs(sw, mode)
         for k in range(N_SWITCHES):
-            sw_old[k] = sw_new[k]
+            if mode[k] != mode_old[k]:
+                if mode[k] > 0.5 and t_new > t_count0:
+                    _count_onset(k, t_new, y, record)
+                mode_old[k] = mode[k]
         done = step + 1 - n_lead
         if done >= 0 and done % steps_per_sample == 0:
-            _sample(t_new, y, model, done // steps_per_sample, record, dy, aux, work)
+            _sample(t_new, y, model, mode, done // steps_per_sample, record, dy, aux, work)
             if aux[A.NONPHYSICAL] > 0.0:
                 counters[Counter.STOP_TIME_S] = t_new
                 return Status.NONPHYSICAL

@@ -64,6 +64,7 @@ DERIVED_ENTRIES = {
     "HANDLE_REF": "absolute body position where the hand's deviation is zero [m]",
     "PISTON_RUNNING": "1: the crank turns; 0 stops the piston (checks)",
     "N_HAND": "number of internal hand-arm coordinates",
+    "SPIN_UP_S": "crank-speed ramp from rest [s] (0 here; set for a spin-up start)",
 }
 
 

@@ -71,7 +71,8 @@ class ToolParameters:
         "striker-bolt distance at contact", "m", symbol="(L_BS)min", source="Eqs. 3.39, 3.42",
         kernel="L_BS_MIN")
     min_bolt_body_gap_m: float = positive(
-        "bolt position at bolt-body contact", "m", symbol="(L_BC)min", source="Eqs. 3.27, 3.41, 3.44",
+        "bolt position at bolt-body contact", "m", symbol="(L_BC)min",
+        source="Eqs. 3.27, 3.41, 3.44",
         kernel="L_BC_MIN")
     min_bit_bolt_gap_m: float = positive(
         "bolt-bit distance at contact", "m", symbol="(L_TB)min", source="Eqs. 3.27, 3.40, 3.43",
@@ -85,7 +86,8 @@ class ToolParameters:
         kernel="L_UCD")
     bushing_length_m: float = positive(
         "control-bushing length", "m", symbol="L_CB",
-        source="Eqs. 3.5, 3.9, 3.11, 3.13 (not in thesis, docs/model.md#values-the-thesis-does-not-give)",
+        source="Eqs. 3.5, 3.9, 3.11, 3.13 "
+               "(not in thesis, docs/model.md#values-the-thesis-does-not-give)",
         kernel="L_CB")
     spring_preload_n: float = non_negative("control-spring preload", "N", symbol="(F_S)min",
                                            source="Eq. 3.21", kernel="F_S_MIN")
@@ -253,8 +255,7 @@ def static_equilibrium(
             f"hav.push_n = {push_n:g} N is too small for a static start: the body weight "
             f"plus the push ({body_load:.1f} N) must reach the control-spring preload "
             f"tool.spring_preload_n = {tool.spring_preload_n:g} N (Eq. 3.21), i.e. "
-            f"push >= {tool.spring_preload_n - tool.mass_body_kg * g:.1f} N; "
-            "or start from sim.initial_state=continuation"
+            f"push >= {tool.spring_preload_n - tool.mass_body_kg * g:.1f} N"
         )
 
     def residual(z_bc: float) -> float:

@@ -152,11 +152,17 @@ def _convert(name: str, value: Any, kind: Any, quantity: Quantity) -> Any:
                            open_low=quantity.open_low, open_high=quantity.open_high,
                            unit=quantity.unit)
     if typing.get_origin(kind) is tuple:
+        item_kind = typing.get_args(kind)[0]
+        what = "names, each " if item_kind is str else "numbers "
         if isinstance(value, str | bytes) or not isinstance(value, Iterable):
-            raise ValueError(f"{name} = {value!r} is not allowed: must be a list of numbers "
-                             f"{allowed}")
+            raise ValueError(f"{name} = {value!r} is not allowed: must be a list of "
+                             f"{what}{allowed}")
         items = list(value)
-        return tuple(_convert(f"{name}[{i}]", v, float, quantity) for i, v in enumerate(items))
+        if not items:
+            raise ValueError(f"{name} = [] is not allowed: must be a non-empty list of "
+                             f"{what}{allowed}")
+        return tuple(_convert(f"{name}[{i}]", v, item_kind, quantity)
+                     for i, v in enumerate(items))
     raise TypeError(f"{name}: no conversion for declared type {kind!r}")  # pragma: no cover
 
 

@@ -1,11 +1,14 @@
-"""One run of the coupled hand-tool-workpiece model: parameters in, metrics out.
+"""One run of the coupled hand-tool-workpiece model: a case in, its steady state and
+metrics out.
 
-:func:`run` packs the model dataclasses into the kernel's flat arrays, integrates
-(compiled once per process), discards the transient, and reduces a whole number of
-crank revolutions of the settled cycle to the metrics of Wang (2014) Chapter 4 and
-ISO 5349-1. It also classifies the run's regime (working / sealed / multi-impact /
-no impact / not settled), since from rest some parameter points seal the upper
-chamber around a trapped air mass (``docs/model.md``, "Regimes and history").
+:func:`simulate_case` runs every start of ``sim.starts`` to its steady state
+(:func:`hammerstudy.sim.orbit.steady_state`: the periodic orbit by shooting, or a
+measured window where none converges), reduces the first start's measured span to
+the metrics of Wang (2014) Chapter 4, ISO 5349-1 and the blow energy
+(:func:`hammerstudy.sim.measure.measure`), and counts the distinct attractors the
+starts reached. ``sim.steady=window`` instead integrates ``sim.duration_s`` from the
+first start and measures its last ``sim.measure_s`` (the fixed window of earlier
+versions).
 """
 
 from __future__ import annotations
@@ -20,52 +23,43 @@ from functools import cached_property
 from pathlib import Path
 
 import numpy as np
-from scipy import fft as scipy_fft
-from scipy.fft import next_fast_len
 
-from ..kernel.hammer import (
-    N_TOOL_STATES,
-    STATUS_MESSAGES,
-    A,
-    Counter,
-    Peak,
-    S,
-    Status,
-    StepControl,
-    integrate_dopri5,
-    integrate_rk4,
-)
-from ..kernel.pack import new_record, pack_model
-from ..metrics import rms, weighted_rms
+from ..kernel.hammer import N_TOOL_STATES, A, Counter, Record, S
 from ..metrics.exposure import exposure_metrics
 from ..models.hammer import ToolParameters, WorkpieceParameters, static_equilibrium
 from ..models.hand_arm import HandArmModel
 from .case import Case
-from .settings import SimulationSettings
+from .integrate import Integrator, SimulationError
+from .measure import REGIMES, SEGMENT_METRICS, measure
+from .orbit import ORBITS, SteadyState, same_attractor, steady_state
 
 __all__ = [
-    "SimulationSettings",
     "InitialState",
     "SimulationResult",
     "SimulationError",
-    "run",
     "simulate_case",
+    "steady_state_of",
     "continuation_state",
     "set_cache_dir",
     "static_initial_state",
     "METRIC_NAMES",
     "REGIMES",
+    "ORBITS",
+    "SEGMENT_METRICS",
+    "OK_REGIMES",
 ]
 
-#: Regime labels, in the order they are tested.
-REGIMES = ("sealed", "no_impact", "multi_impact", "not_settled", "working_modulated", "working")
+#: Regimes in which the tool does its job: one blow per revolution.
+OK_REGIMES = ("working",)
 
+#: Every metric of a run (segment metrics where the hand model has the segment).
 METRIC_NAMES = (
     "p_uc_max_pa",
     "p_uc_min_pa",
     "blow_frequency_hz",
     "cycle_frequency_hz",
     "striker_bolt_impacts_per_rev",
+    "striker_bolt_contacts_per_rev",
     "bolt_body_impacts_per_rev",
     "bit_acc_peak_down_m_s2",
     "bit_acc_peak_up_m_s2",
@@ -75,61 +69,34 @@ METRIC_NAMES = (
     "handle_acc_peak_down_m_s2",
     "handle_acc_peak_up_m_s2",
     "cutting_force_peak_n",
-    "striker_bolt_contacts_per_rev",
     "orifice_open_max",
+    "blow_energy_j",
+    "impact_power_w",
+    "chamber_air_mass_mg",
     "cycle_repeat_error",
     "cycle_drift",
-    "state_repeat_error",
+    "period_revs",
+    "orbit_residual",
+    "max_floquet_modulus",
+    "attractor_count",
 )
-
-SEGMENT_METRICS = {
-    "fingers": "fingers_acc_rms_m_s2",
-    "palm": "palm_acc_rms_m_s2",
-    "forearm": "forearm_acc_rms_m_s2",
-    "upper_arm": "upper_arm_acc_rms_m_s2",
-}
-
-
-#: First trial step of the adaptive integrator [s]; the step control adapts it within
-#: a few steps.
-INITIAL_STEP_S = 1e-6
-
-#: ``error_kind`` of a run whose integration ended with a :class:`Status`.
-FAILURE_KINDS = {
-    Status.NONPHYSICAL: "diverged",
-    Status.NOT_FINITE: "diverged",
-    Status.STEP_LIMIT: "step-limit",
-    Status.STEP_UNDERFLOW: "step-underflow",
-    Status.WALL_TIME: "timeout",
-}
-
-
-class SimulationError(RuntimeError):
-    """The integration stopped early; ``kind`` is the run's ``error_kind``
-    (:data:`FAILURE_KINDS`: a non-physical state or NaN ``"diverged"``, the step limit
-    ``"step-limit"``, an unresolvable step ``"step-underflow"``, the wall-time limit
-    ``"timeout"``)."""
-
-    def __init__(self, message: str, kind: str = "diverged") -> None:
-        super().__init__(message)
-        self.kind = kind
 
 
 @dataclass(frozen=True)
 class InitialState:
-    """Where a run starts: the state vector, the crank angle at t = 0 and the body
-    position at which the hand-arm model is at its static equilibrium."""
+    """Where a run starts: the state at a Poincaré section (crank angle 0) and how it
+    was made (``strategy``: a name of ``sim.starts``)."""
 
     state: np.ndarray
-    crank_phase_rad: float
-    handle_reference_m: float
     strategy: str
 
 
 def static_initial_state(
     tool: ToolParameters, workpiece: WorkpieceParameters, hand: HandArmModel
-) -> InitialState:
-    """Static equilibrium with the piston at top dead centre, ``P_UC = P_a``."""
+) -> tuple[InitialState, float]:
+    """Static equilibrium with the piston at top dead centre and ``P_UC = P_a``
+    (Eqs. 3.18, 3.24-3.29 at rest), and the body position there, where the hand-arm
+    model is at its own equilibrium (the handle reference)."""
     eq = static_equilibrium(tool, workpiece, hand.push_n)
     n = len(hand.coordinate_names)
     y = np.zeros(N_TOOL_STATES + 2 * n)
@@ -140,42 +107,30 @@ def static_initial_state(
     y[S.PRESSURE] = tool.atmospheric_pressure_pa
     y[S.DENSITY] = tool.atmospheric_density_kg_m3
     y[S.Z_PLASTIC] = eq.plastic_zone_m
-    return InitialState(y, 0.0, eq.body_m, "static")
-
-
-def _error_scales(n_hand: int) -> tuple[np.ndarray, np.ndarray]:
-    """Absolute scales and relative weights of the error norm, per state.
-
-    Positions are absolute (~0.1 m) but matter to within contact compressions of
-    ~10 µm, so they are controlled absolutely on a 1 mm scale; velocities on 1 m/s;
-    pressure and density relative to their value.
-    """
-    ns = N_TOOL_STATES + 2 * n_hand
-    scale = np.empty(ns)
-    rel = np.zeros(ns)
-    scale[S.Z_BODY : S.Z_BIT + 1] = 1e-3
-    scale[S.V_BODY : S.V_BIT + 1] = 1.0
-    scale[S.PRESSURE] = 1e4
-    rel[S.PRESSURE] = 1.0
-    scale[S.DENSITY] = 0.1
-    rel[S.DENSITY] = 1.0
-    scale[S.Z_PLASTIC] = 1e-4
-    scale[N_TOOL_STATES : N_TOOL_STATES + n_hand] = 1e-3
-    scale[N_TOOL_STATES + n_hand :] = 0.1
-    return scale, rel
+    return InitialState(y, "static"), eq.body_m
 
 
 @dataclass
 class SimulationResult:
-    """Metrics, regime and the sampled record of one run.
+    """The steady state, metrics and labels of one run, and its measured span.
 
-    ``times_s`` is the sampling grid, ``states`` (samples × states), ``derivatives``
-    (their time derivatives: accelerations at the velocity indices) and ``aux``
-    (derived quantities, :class:`hammerstudy.kernel.hammer.A`).
+    ``regime`` says what the tool does (:data:`REGIMES`), ``orbit`` what kind of
+    steady state it is (:data:`ORBITS`); ``period_revs``, ``residual``,
+    ``floquet_multipliers`` and ``stable`` describe the orbit. ``times_s`` is the
+    sampling grid of the measured span (one period of a periodic orbit), ``states``
+    (samples x states), ``derivatives`` (accelerations at the velocity indices) and
+    ``aux`` (derived quantities, :class:`hammerstudy.kernel.hammer.A`). ``starts``
+    summarises every start of ``sim.starts``; ``stats`` the revolutions and
+    right-hand-side calls by stage (transient, shooting, measurement).
     """
 
     metrics: dict[str, float]
     regime: str
+    orbit: str
+    period_revs: int
+    residual: float
+    floquet_multipliers: np.ndarray
+    stable: bool | None
     times_s: np.ndarray
     states: np.ndarray
     derivatives: np.ndarray
@@ -183,16 +138,15 @@ class SimulationResult:
     hand_coordinates: tuple[str, ...]
     stats: dict[str, float]
     initial_state: InitialState
-    final_state: np.ndarray
-    final_crank_phase_rad: float
-    measure_start_s: float
+    starts: list[dict] = field(default_factory=list)
     wall_time_s: float = 0.0
     info: dict = field(default_factory=dict)
 
     @cached_property
     def series(self):
-        """All states, P_UC, C_AU, contact and spring forces and accelerations,
-        as a pandas DataFrame indexed by time [s]."""
+        """Every state, ``upper_chamber_pressure_pa``, ``orifice_open_fraction`` (C_AU),
+        the contact and spring forces and the accelerations over the measured span, as
+        a pandas DataFrame indexed by time [s]."""
         import pandas as pd
 
         names = [
@@ -239,289 +193,12 @@ class SimulationResult:
         }
         for name, i in aux_names.items():
             data[name] = self.aux[:, i]
-        frame = pd.DataFrame(data, index=pd.Index(self.times_s, name="time_s"))
-        return frame
+        return pd.DataFrame(data, index=pd.Index(self.times_s, name="time_s"))
 
 
-def _revolution_grid(tool: ToolParameters, settings: SimulationSettings):
-    """Whole revolutions: total, measured, samples per revolution and sample step."""
-    rev = tool.revolution_s
-    n_total = max(int(math.floor(settings.duration_s / rev + 1e-9)), 2)
-    n_measured = min(max(int(round(settings.measure_s / rev)), 1), n_total - 1)
-    # a 5-smooth count keeps every FFT of the measured record fast
-    per_rev = next_fast_len(max(int(math.ceil(settings.sample_rate_hz * rev)), 16), real=True)
-    return n_total, n_measured, per_rev, rev / per_rev
-
-
-def run(
-    tool: ToolParameters,
-    workpiece: WorkpieceParameters,
-    hand: HandArmModel,
-    settings: SimulationSettings,
-    initial: InitialState | None = None,
-    *,
-    piston_running: bool = True,
-) -> SimulationResult:
-    """Simulate one design point and reduce it to metrics.
-
-    Raises :class:`SimulationError` (with the reason) when the integration stops early.
-    """
-    wall0 = time.perf_counter()
-    if initial is None:
-        initial = static_initial_state(tool, workpiece, hand)
-    n_hand = len(hand.coordinate_names)
-    ns = N_TOOL_STATES + 2 * n_hand
-    if initial.state.shape != (ns,):
-        raise ValueError(
-            f"initial state has {initial.state.shape[0]} entries; the model with hand "
-            f"'{hand.name}' needs {ns}"
-        )
-    model = pack_model(
-        tool,
-        workpiece,
-        hand,
-        handle_reference_m=initial.handle_reference_m,
-        crank_phase_rad=initial.crank_phase_rad,
-        piston_running=piston_running,
-    )
-    n_total, n_measured, per_rev, dt = _revolution_grid(tool, settings)
-    rev = tool.revolution_s
-    t_end = n_total * rev
-    t_measure = (n_total - n_measured) * rev
-    t_out0 = 0.0 if settings.record == "full" else t_measure
-    n_out = int(round((t_end - t_out0) / dt)) + 1
-    record = new_record(ns, first_sample_s=t_out0, sample_step_s=dt, samples=n_out,
-                        count_from_s=t_measure, max_onsets=64 * n_measured + 64)
-    y0 = np.ascontiguousarray(initial.state, dtype=np.float64)
-    deadline = time.perf_counter() + settings.max_wall_s if settings.max_wall_s > 0 else 0.0
-    if settings.method == "dopri5":
-        scale, rel = _error_scales(n_hand)
-        control = StepControl(settings.rtol, scale, rel, INITIAL_STEP_S, settings.max_step_s,
-                              settings.event_min_step_s, settings.max_steps, deadline)
-        status = integrate_dopri5(y0, 0.0, model, control, record)
-    else:
-        steps_per_sample = max(int(math.ceil(dt / settings.rk4_step_s - 1e-9)), 1)
-        status = integrate_rk4(y0, 0.0, model, steps_per_sample, deadline, record)
-    stats = record.counters
-    peaks = record.peaks
-    onset_times = record.onset_times
-    out_y, out_dy, out_aux = record.states, record.derivatives, record.aux
-    if status != Status.OK:
-        raise SimulationError(
-            f"integration stopped at t = {stats[Counter.STOP_TIME_S]:.6f} s: "
-            f"{STATUS_MESSAGES[Status(int(status))]}",
-            FAILURE_KINDS.get(Status(int(status)), "diverged"),
-        )
-    times = t_out0 + dt * np.arange(n_out)
-    first = int(round((t_measure - t_out0) / dt))
-    # the measured window: n_measured revolutions, the closing sample left out so the
-    # record is exactly periodic for the spectra
-    window = slice(first, first + n_measured * per_rev)
-    n_onsets = min(int(stats[Counter.STRIKER_BOLT_ONSETS]), onset_times.size)
-    metrics, regime = _reduce(
-        out_y.T,  # (samples, channels) views of the channel-major records
-        out_dy.T,
-        out_aux.T,
-        window,
-        per_rev,
-        dt,
-        stats,
-        onset_times[:n_onsets],
-        peaks,
-        n_measured,
-        rev,
-        hand,
-        settings,
-    )
-    stats_dict = {
-        "accepted_steps": float(stats[Counter.ACCEPTED]),
-        "rejected_steps": float(stats[Counter.REJECTED]),
-        "rhs_calls": float(stats[Counter.RHS_CALLS]),
-        "event_retries": float(stats[Counter.EVENT_RETRIES]),
-        "switch_crossings": float(stats[Counter.SWITCH_CROSSINGS]),
-    }
-    return SimulationResult(
-        metrics=metrics,
-        regime=regime,
-        times_s=times,
-        states=out_y.T,
-        derivatives=out_dy.T,
-        aux=out_aux.T,
-        hand_coordinates=tuple(hand.coordinate_names),
-        stats=stats_dict,
-        initial_state=initial,
-        final_state=out_y[:, -1].copy(),
-        final_crank_phase_rad=float(
-            (tool.crank_speed_rad_s * t_end + initial.crank_phase_rad) % (2 * math.pi)
-        ),
-        measure_start_s=t_measure,
-        wall_time_s=time.perf_counter() - wall0,
-        info={
-            "samples_per_revolution": per_rev,
-            "measured_revolutions": n_measured,
-            "sample_rate_hz": 1.0 / dt,
-        },
-    )
-
-
-def _reduce(
-    out_y, out_dy, out_aux, window, per_rev, dt, stats, onset_times, peaks, n_measured, rev, hand,
-    settings,
-):
-    """Metrics over the measured revolutions and the regime label.
-
-    A *blow* is a cluster of striker-bolt contacts: the striker rebounds off the bolt
-    and touches it again within a millisecond (seen in every working cycle), which
-    is one impact in the sense of the thesis (§4.3). Contacts closer than a tenth of
-    a revolution to the previous one belong to the same blow; both counts are kept.
-
-    Peaks come from ``peaks``, the extremes the integrator saw at every accepted step
-    end and every sample in the window: the bit's upward peak sits in the microseconds
-    before the bolt-bit release, which the sampling grid alone catches only by chance.
-    """
-    fs = 1.0 / dt
-    y = out_y[window]
-    dy = out_dy[window]
-    aux = out_aux[window]
-    bit_acc = dy[:, S.V_BIT]
-    handle_acc = dy[:, S.V_BODY]
-    pressure = y[:, S.PRESSURE]
-    m: dict[str, float] = {}
-    m["p_uc_max_pa"] = float(pressure.max())
-    m["p_uc_min_pa"] = float(pressure.min())
-    gaps = np.diff(onset_times)
-    blows = int(onset_times.size > 0) + int(np.count_nonzero(gaps > 0.1 * rev))
-    m["blow_frequency_hz"] = blows / (n_measured * rev)
-    m["cycle_frequency_hz"] = _fundamental_hz(bit_acc, fs)
-    m["striker_bolt_impacts_per_rev"] = blows / n_measured
-    m["striker_bolt_contacts_per_rev"] = float(stats[Counter.STRIKER_BOLT_ONSETS]) / n_measured
-    m["bolt_body_impacts_per_rev"] = float(stats[Counter.BOLT_BODY_ONSETS]) / n_measured
-    m["bit_acc_peak_down_m_s2"] = max(0.0, float(peaks[Peak.BIT_ACC_MAX]))
-    m["bit_acc_peak_up_m_s2"] = max(0.0, -float(peaks[Peak.BIT_ACC_MIN]))
-    m["bit_acc_rms_m_s2"] = rms(bit_acc)
-    m["handle_acc_rms_m_s2"] = rms(handle_acc)
-    m["handle_acc_hw_rms_m_s2"] = weighted_rms(handle_acc, fs)
-    m["handle_acc_peak_down_m_s2"] = max(0.0, float(peaks[Peak.BODY_ACC_MAX]))
-    m["handle_acc_peak_up_m_s2"] = max(0.0, -float(peaks[Peak.BODY_ACC_MIN]))
-    m["cutting_force_peak_n"] = float(peaks[Peak.CUTTING_MAX])
-    m["orifice_open_max"] = float(aux[:, A.ORIFICE_OPEN].max())
-    n = len(hand.coordinate_names)
-    for segment, name in SEGMENT_METRICS.items():
-        if segment in hand.segment_index:
-            idx = N_TOOL_STATES + n + hand.segment_index[segment]
-            m[name] = rms(dy[:, idx])
-    m["cycle_repeat_error"], m["cycle_drift"] = _cycle_spread(y, dy, aux, per_rev, n_measured)
-    m["state_repeat_error"] = _state_repeat_error(out_y, window, per_rev)
-
-    if m["orifice_open_max"] <= 0.0:
-        regime = "sealed"
-    elif m["striker_bolt_impacts_per_rev"] < 0.5:
-        regime = "no_impact"
-    elif m["striker_bolt_impacts_per_rev"] > 1.5:
-        regime = "multi_impact"
-    elif m["cycle_drift"] > settings.settle_tolerance:
-        regime = "not_settled"
-    elif m["cycle_repeat_error"] > settings.settle_tolerance:
-        regime = "working_modulated"
-    else:
-        regime = "working"
-    return m, regime
-
-
-def _fundamental_hz(signal: np.ndarray, fs: float) -> float:
-    """Fundamental frequency of a periodic ``signal`` [Hz] from its autocorrelation:
-    the blow rate for a cycle that repeats every revolution, a fraction of it for a
-    modulated one (the rigid-hand cycle repeats every 4 blows: 7.6 Hz at 1830 bpm).
-
-    The period is the first lag (beyond 2 ms) where the circular autocorrelation
-    reaches 90 % of its largest value beyond 2 ms, refined by a parabola through the
-    neighbouring lags. Independent of the impact counting, and immune to the strong
-    higher harmonics of impact signals that fool a plain spectral-peak pick.
-    """
-    x = signal - signal.mean()
-    spectrum = scipy_fft.rfft(x)
-    acf = scipy_fft.irfft(np.abs(spectrum) ** 2, n=x.size)
-    if acf[0] <= 0.0:
-        return 0.0
-    acf /= acf[0]
-    lo = max(int(0.002 * fs), 1)
-    hi = x.size // 2
-    if hi <= lo + 2:
-        return 0.0
-    seg = acf[lo:hi]
-    threshold = 0.9 * seg.max()
-    k = lo + int(np.argmax(seg >= threshold))
-    while k + 1 < hi and acf[k + 1] > acf[k]:
-        k += 1
-    a, b, c = acf[k - 1], acf[k], acf[k + 1]
-    denom = a - 2.0 * b + c
-    shift = 0.5 * (a - c) / denom if denom != 0.0 else 0.0
-    return float(fs / (k + shift))
-
-
-def _cycle_spread(y, dy, aux, per_rev, n_measured) -> tuple[float, float]:
-    """Cycle-to-cycle spread and drift of the per-revolution P_UC maximum and
-    minimum, cutting-force peak, and handle and bit r.m.s. over the measured window.
-
-    *spread*: largest (max - min)/mean over the revolutions; 0 when the cycle repeats
-    exactly. *drift*: largest change of the mean between the first and the second half
-    of the window, relative to the mean; small for a steady cycle even when the low
-    hand-arm modes modulate it (the nominal cycle repeats every 4 revolutions, with
-    about 0.4 % on P_UC max), large while a transient is still dying out.
-    """
-    count = n_measured * per_rev
-    if n_measured < 2:
-        return 0.0, 0.0
-
-    def per_rev_values(values, reducer):
-        return reducer(values[:count].reshape(n_measured, per_rev), axis=1)
-
-    def rms_rows(a, axis):
-        return np.sqrt(np.mean(a * a, axis=axis))
-
-    series = (
-        per_rev_values(y[:, S.PRESSURE], np.max),
-        per_rev_values(y[:, S.PRESSURE], np.min),
-        per_rev_values(aux[:, A.F_CUTTING], np.max),
-        per_rev_values(dy[:, S.V_BODY], rms_rows),
-        per_rev_values(dy[:, S.V_BIT], rms_rows),
-    )
-    spread = drift = 0.0
-    half = n_measured // 2
-    for values in series:
-        mean = float(np.mean(np.abs(values)))
-        if mean > 0.0:
-            spread = max(spread, float((values.max() - values.min()) / mean))
-            if half >= 1:
-                change = abs(values[-half:].mean() - values[:half].mean()) / mean
-                drift = max(drift, float(change))
-    return spread, drift
-
-
-def _state_repeat_error(states: np.ndarray, window: slice, per_rev: int) -> float:
-    """Largest change of a state over the last revolution relative to its range in the
-    measured window (body position excluded: it drifts with the hand-arm's slow modes;
-    striker, bolt and bit taken relative to the body). ``states`` is (samples, states)."""
-    last = min(window.stop, states.shape[0] - 1)
-    prev = last - per_rev
-    span = states[window]
-    rng = span.max(axis=0) - span.min(axis=0)
-    change = np.abs(states[last] - states[prev])
-    relative = span[:, 1:4] - span[:, [0]]
-    rng[1:4] = relative.max(axis=0) - relative.min(axis=0)
-    change[1:4] = np.abs(
-        (states[last, 1:4] - states[last, 0]) - (states[prev, 1:4] - states[prev, 0])
-    )
-    change = change / np.where(rng > 0.0, rng, 1.0)
-    change[0] = 0.0
-    return float(change.max())
-
-
-
-
-# ------------------------------------------------------------------ cases and starts
+# ------------------------------------------------------------------ starts
 _CACHE_DIR: Path | None = None
-_MEMORY: dict[str, InitialState] = {}
+_MEMORY: dict[str, np.ndarray] = {}
 
 
 def set_cache_dir(path: str | os.PathLike | None) -> None:
@@ -531,71 +208,190 @@ def set_cache_dir(path: str | os.PathLike | None) -> None:
 
 
 def _kernel_stamp() -> str:
-    """A digest of the kernel's and the model's source: a cached settled state is only
-    reused by the code that computed it."""
+    """A digest of the kernel's, the model's and this layer's source: a cached settled
+    state is only reused by the code that computed it."""
     from ..kernel import hammer as kernel
     from ..models import hammer as model
+    from . import orbit, shooting
 
-    text = Path(kernel.__file__).read_bytes() + Path(model.__file__).read_bytes()
+    text = b"".join(Path(m.__file__).read_bytes() for m in (kernel, model, orbit, shooting))
     return hashlib.sha256(text).hexdigest()[:8]
 
 
-def continuation_state(reference: Case) -> InitialState:
-    """The settled cycle of ``reference`` (the nominal tool and workpiece with the
-    case's hand, glove and solver): the final state of its static-start run. Computed
-    once per reference, kept in memory and, after :func:`set_cache_dir`, on disk."""
-    static = reference.with_values({"sim.initial_state": "static"})
+def continuation_state(reference: Case) -> np.ndarray:
+    """The section state at which the settled cycle of ``reference`` (the nominal tool
+    and workpiece with the case's hand, glove and solver) begins, from its static
+    start. Computed once per reference, kept in memory and, after
+    :func:`set_cache_dir`, on disk."""
+    static = reference.with_values({"sim.starts": ("static",)})
     key = static.config_hash
     if key in _MEMORY:
         return _MEMORY[key]
     path = None if _CACHE_DIR is None else _CACHE_DIR / "continuation" / (
-        f"{key}-{_kernel_stamp()}.npz")
+        f"{key}-{_kernel_stamp()}.npy")
     if path is not None and path.is_file():
-        with np.load(path) as data:
-            state = InitialState(data["state"].copy(), float(data["phase"]),
-                                 float(data["reference"]), "continuation")
+        state = np.load(path)
     else:
-        result = run(static.tool, static.workpiece, static.hand, static.settings)
-        state = InitialState(result.final_state.copy(), result.final_crank_phase_rad,
-                             result.initial_state.handle_reference_m, "continuation")
+        state = steady_state_of(static, "static")[0].state.copy()
         if path is not None:
             _save_state(path, state)
     _MEMORY[key] = state
     return state
 
 
-def _save_state(path: Path, state: InitialState) -> None:
+def _save_state(path: Path, state: np.ndarray) -> None:
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         # a unique temporary name: parallel workers may write the same entry at once
-        handle, tmp = tempfile.mkstemp(dir=path.parent, suffix=".npz.tmp")
+        handle, tmp = tempfile.mkstemp(dir=path.parent, suffix=".npy.tmp")
         with os.fdopen(handle, "wb") as stream:
-            np.savez(stream, state=state.state, phase=state.crank_phase_rad,
-                     reference=state.handle_reference_m)
+            np.save(stream, state)
         os.replace(tmp, path)
     except OSError:  # a read-only or full disk: the state stays in memory
         pass
 
 
+def _initial_state(case: Case, start: str, integrator: Integrator, static: InitialState):
+    if start == "static":
+        return static
+    if start == "spin_up":
+        state = integrator.spin_up(static.state, case.settings.spin_up_s, "transient")
+        return InitialState(state, "spin_up")
+    if case.reference is None:
+        raise ValueError("sim.starts: a continuation start needs a case with a reference "
+                         "(the nominal tool and workpiece); build it with "
+                         "hammerstudy.simulate or give Case.reference")
+    state = continuation_state(case.reference)
+    if state.shape != static.state.shape:  # pragma: no cover - the reference keeps the hand
+        raise ValueError("the continuation state does not fit this case's hand-arm model")
+    return InitialState(state, "continuation")
+
+
+def _integrator(case: Case) -> tuple[Integrator, InitialState]:
+    static, handle_reference = static_initial_state(case.tool, case.workpiece, case.hand)
+    integrator = Integrator(case.tool, case.workpiece, case.hand, case.settings,
+                            handle_reference_m=handle_reference)
+    return integrator, static
+
+
+def steady_state_of(case: Case, start: str) -> tuple[SteadyState, Integrator]:
+    """The steady state of ``case`` from one start (a name of ``sim.starts``)."""
+    integrator, static = _integrator(case)
+    initial = _initial_state(case, start, integrator, static)
+    return steady_state(integrator, initial.state, case.settings, start), integrator
+
+
+def _window(case: Case) -> tuple[SteadyState, Integrator]:
+    """``sim.steady=window``: ``sim.duration_s`` from the first start, the last
+    ``sim.measure_s`` measured."""
+    settings = case.settings
+    integrator, static = _integrator(case)
+    initial = _initial_state(case, settings.starts[0], integrator, static)
+    T = integrator.revolution_s
+    total = max(int(math.floor(settings.duration_s / T + 1e-9)), 2)
+    measured = min(max(int(round(settings.measure_s / T)), 1), total - 1)
+    first = 0 if settings.record == "full" else total - measured
+    record = integrator.sampled(initial.state, total, "measurement",
+                                count_from_revolution=total - measured,
+                                first_sample_revolution=first)
+    end = record.states[:, -1]
+    per_rev = integrator.per_rev
+    start = record.states[:, (total - measured - first) * per_rev]
+    residual = integrator.norm(end - start, start) if measured else math.nan
+    state = SteadyState(settings.starts[0], "not_converged", 0, residual,
+                        np.array([], dtype=complex), None, initial.state, start[None, :],
+                        record, measured, note="sim.steady=window: a fixed window")
+    return state, integrator
+
+
+def _metrics(case: Case, steady: SteadyState, integrator: Integrator) -> tuple[dict, str]:
+    metrics, regime = measure(
+        steady.record, revolutions=steady.measured_revs, per_rev=integrator.per_rev,
+        revolution_s=integrator.revolution_s, hand=case.hand,
+        striker_mass_kg=case.tool.mass_striker_kg,
+        chamber_area_m2=case.tool.upper_chamber_area_m2,
+    )
+    metrics["period_revs"] = float(steady.period_revs)
+    metrics["orbit_residual"] = float(steady.residual)
+    mu = steady.floquet_multipliers
+    metrics["max_floquet_modulus"] = float(np.abs(mu).max()) if mu.size else math.nan
+    metrics.update(exposure_metrics(metrics["handle_acc_hw_rms_m_s2"], case.exposure))
+    return metrics, regime
+
+
+def _span(record: Record, integrator: Integrator, steady: SteadyState):
+    n = record.states.shape[1] - 1  # the closing sample is the next period's first
+    times = record.first_sample_s + record.sample_step_s * np.arange(n)
+    return times, record.states[:, :n].T, record.derivatives[:, :n].T, record.aux[:, :n].T
+
+
 def simulate_case(case: Case) -> SimulationResult:
-    """Run a :class:`Case` from its initial-state strategy and add the exposure metrics
-    (A(8) at ``case.exposure.daily_hours``, ISO 5349-1) to the run's own.
+    """Run a :class:`Case` to its steady state from every start of ``sim.starts``, and
+    reduce the first start's to metrics (with the exposure metrics at
+    ``exposure.daily_hours``, ISO 5349-1) and labels.
 
     ``result.info`` holds the case's model configuration (``config``), its run id
-    (``config_hash``) and the initial-state strategy (``initial_state``).
+    (``config_hash``) and the starts' notes. Raises :class:`SimulationError` when an
+    integration stops early.
     """
-    initial = None
-    if case.settings.initial_state == "continuation":
-        if case.reference is None:
-            raise ValueError("sim.initial_state=continuation needs a case with a reference "
-                             "(the nominal tool and workpiece); build it with "
-                             "hammerstudy.simulate or give Case.reference")
-        initial = continuation_state(case.reference)
-    result = run(case.tool, case.workpiece, case.hand, case.settings, initial)
-    result.metrics.update(
-        exposure_metrics(result.metrics["handle_acc_hw_rms_m_s2"], case.exposure))
-    result.info["config"] = case.model_config()
-    result.info["config_hash"] = case.config_hash
-    result.info["initial_state"] = result.initial_state.strategy
-    result.info["daily_hours"] = case.exposure.daily_hours
+    wall0 = time.perf_counter()
+    settings = case.settings
+    if settings.steady == "window":
+        outcomes = [_window(case)]
+    else:
+        outcomes = [steady_state_of(case, start) for start in settings.starts]
+    summaries, distinct = [], []
+    first_metrics: dict | None = None
+    first_regime = ""
+    for steady, integrator in outcomes:
+        metrics, regime = _metrics(case, steady, integrator)
+        if first_metrics is None:
+            first_metrics, first_regime = metrics, regime
+        weights = integrator.weights(steady.state)
+        if not any(same_attractor(other, steady, weights, settings.orbit_tolerance, om,
+                                  metrics) for other, om in distinct):
+            distinct.append((steady, metrics))
+        summaries.append({
+            "start": steady.start, "regime": regime, "orbit": steady.orbit,
+            "period_revs": steady.period_revs, "residual": steady.residual,
+            "handle_acc_hw_rms_m_s2": metrics["handle_acc_hw_rms_m_s2"],
+            "revolutions": dict(integrator.revolutions), "note": steady.note,
+            "attempts": list(steady.attempts),
+        })
+    assert first_metrics is not None
+    first_metrics["attractor_count"] = float(len(distinct))
+    steady, integrator = outcomes[0]
+    times, states, derivatives, aux = _span(steady.record, integrator, steady)
+    stats = {f"{stage}_revs": float(v) for stage, v in integrator.revolutions.items()}
+    stats.update({f"{stage}_rhs_calls": v for stage, v in integrator.rhs_calls.items()})
+    stats["simulated_s"] = sum(integrator.revolutions.values()) * integrator.revolution_s
+    stats["accepted_steps"] = float(steady.record.counters[Counter.ACCEPTED])
+    result = SimulationResult(
+        metrics=first_metrics,
+        regime=first_regime,
+        orbit=steady.orbit,
+        period_revs=steady.period_revs,
+        residual=steady.residual,
+        floquet_multipliers=steady.floquet_multipliers,
+        stable=steady.stable,
+        times_s=times,
+        states=states,
+        derivatives=derivatives,
+        aux=aux,
+        hand_coordinates=tuple(case.hand.coordinate_names),
+        stats=stats,
+        initial_state=InitialState(steady.state, steady.start),
+        starts=summaries,
+        wall_time_s=time.perf_counter() - wall0,
+    )
+    result.info.update(
+        config=case.model_config(),
+        config_hash=case.config_hash,
+        initial_state=steady.start,
+        daily_hours=case.exposure.daily_hours,
+        note=steady.note,
+        samples_per_revolution=integrator.per_rev,
+        sample_rate_hz=integrator.per_rev / integrator.revolution_s,
+        measured_revolutions=steady.measured_revs,
+    )
     return result

@@ -24,12 +24,15 @@ column             type         meaning
                                 :func:`run_id`, ``Case.config_hash``)
 ``study_id``       string       the study (or sweep) the run belongs to
 ``sample_index``   int64        row of the design / job number of the sweep
-``status``         string       ``ok`` (regime ``working`` or ``working_modulated``),
-                                ``weak-regime`` (it ran, but ``sealed``,
-                                ``no_impact``, ``multi_impact`` or ``not_settled``),
-                                ``failed`` (no metrics)
+``status``         string       ``ok`` (regime ``working``), ``weak-regime`` (it
+                                ran, but ``sealed``, ``no_impact``,
+                                ``multi_impact`` or ``skipped_blows``), ``failed``
+                                (no metrics)
 ``regime``         string       :data:`~hammerstudy.sim.run.REGIMES`; null
                                 when failed
+``orbit``          string       :data:`~hammerstudy.sim.run.ORBITS` (``periodic``,
+                                ``unstable``, ``quasi_periodic``,
+                                ``not_converged``); null when failed
 ``error``          string       ``"ExceptionType: message"`` when failed, else null
 ``error_kind``     string       ``exception`` / ``diverged`` / ``timeout`` /
                                 ``crash`` / ... when failed, else null
@@ -107,6 +110,7 @@ import pyarrow.parquet as pq
 
 from .._version import __version__
 from ..sim.case import config_hash
+from ..sim.run import OK_REGIMES as SIM_OK_REGIMES
 
 __all__ = [
     "StoreError",
@@ -130,7 +134,7 @@ __all__ = [
 ]
 
 #: Regimes whose run counts as ``ok``; every other regime gives ``weak-regime``.
-OK_REGIMES = ("working", "working_modulated")
+OK_REGIMES = SIM_OK_REGIMES
 #: The statuses of a row.
 STATUSES = ("ok", "weak-regime", "failed")
 #: Statuses of a run that completed (a rerun would give the same row): resume skips them.
@@ -152,6 +156,7 @@ CORE_SCHEMA = pa.schema(
         ("sample_index", pa.int64()),
         ("status", pa.string()),
         ("regime", pa.string()),
+        ("orbit", pa.string()),
         ("error", pa.string()),
         ("error_kind", pa.string()),
         ("wall_time_s", pa.float64()),
@@ -244,6 +249,7 @@ def record_from_result(
         run_id=result.info.get("config_hash") or run_id(config),
         status="ok" if result.regime in OK_REGIMES else "weak-regime",
         regime=result.regime,
+        orbit=getattr(result, "orbit", None),
         error=None,
         error_kind=None,
         wall_time_s=float(result.wall_time_s),
@@ -294,6 +300,7 @@ def record_failure(
         run_id=run_id_,
         status="failed",
         regime=None,
+        orbit=None,
         error=text,
         error_kind=str(kind),
         wall_time_s=float(wall_time_s),
