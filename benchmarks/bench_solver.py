@@ -1,1101 +1,446 @@
 """Solver benchmark: hammerstudy's compiled DOPRI5 against SciPy and fixed-step RK4.
 
-Run from the repository root::
+    python benchmarks/bench_solver.py                 # about a minute
+    python benchmarks/bench_solver.py --repeats 11 --scipy-rtol 1e-7
 
-    /work/venv/bin/python benchmarks/bench_solver.py            # full run, 1 s everywhere
-    /work/venv/bin/python benchmarks/bench_solver.py --quick    # shorter SciPy span, fewer repeats
+Everything runs in one process, one thing after another, on the nominal configuration
+with the fixed window ``sim.steady=window sim.duration_s=1.0 sim.measure_s=0.5`` (30
+whole crank revolutions from the static start, metrics over the last 15), so that
+every solver integrates the same span:
 
-Everything is measured in one process, on the same equations (the kernel's ``rhs``),
-for the nominal configuration with 1 s of simulated time (``sim.duration_s=1.0``,
-``sim.measure_s=0.5``):
+1. **ours**: the whole ``hs.simulate(overrides)`` call, composition to metrics (median
+   of ``--repeats`` warm calls), split into its stages by timing wrappers;
+2. **solve_ivp RK45 and LSODA** on the same right-hand side in pure Python
+   (``rhs.py_func``, with the kernel's helpers swapped for their ``py_func``), the same
+   initial state, parameters, error norm, first and largest step. solve_ivp cannot keep
+   our modes (which contacts are closed, whether the bushing is seated or holds the
+   bolt): every evaluation takes the mode from the signs of the switching functions at
+   its own state, as ``integrate_rk4`` does. The states on our sampling grid come from
+   the dense output, and the metrics from the same ``measure``;
+3. **fixed-step RK4** through ``hs.simulate(... solver=rk4)``;
+4. **a converged reference**: ours at ``sim.rtol=1e-10``.
 
-1. **ours**: the whole ``hammerstudy.simulate(overrides)`` call (configuration
-   composition to metrics), after a warm-up call; the first call is reported
-   separately, in this process (numba's on-disk cache as found) and in a fresh
-   process with an empty numba cache (a true first compile). The call is split into
-   composition, case building, integration, post-processing (``_reduce``) and the
-   rest by timing wrappers placed around those functions.
-2. **scipy.integrate.solve_ivp** ``RK45`` and ``LSODA`` with a pure-Python right-hand
-   side: ``rhs.py_func`` with the module's ``orifice_open_fraction`` temporarily
-   replaced by its own ``py_func``. Same initial state, parameters, span, sampling
-   grid (dense output) and error norm as ours; the metrics come from the same
-   ``_reduce`` on states, derivatives and auxiliary outputs re-evaluated at the
-   samples, with the acceleration and force extremes taken over the samples and the
-   step ends, as the integrators track them.
-3. **fixed-step RK4** at 1e-6 s through ``simulate(overrides + ["solver=rk4"])``.
-4. **a converged reference**: ours at ``sim.rtol=1e-10``, to tell which solver is
-   right when two disagree.
-
-The issue's targets are reported (met / not met), never asserted.
+Reported: wall and integration time, ratios to ours, RHS calls, µs per RHS call, the
+metrics and their differences, and the split of our call. Nothing is asserted.
 """
 
 from __future__ import annotations
 
-import os
+import _common
 
-# One thread for every numerical library, set before numpy is first imported.
-os.environ.update(
-    {
-        name: "1"
-        for name in (
-            "OMP_NUM_THREADS",
-            "OPENBLAS_NUM_THREADS",
-            "MKL_NUM_THREADS",
-            "VECLIB_MAXIMUM_THREADS",
-            "NUMEXPR_NUM_THREADS",
-            "NUMBA_NUM_THREADS",
-        )
-    }
-)
+_common.pin_threads()
 
-import argparse
-import contextlib
-import json
-import math
-import platform
-import statistics
-import subprocess
-import sys
-import tempfile
-import time
-from collections import defaultdict
-from dataclasses import dataclass, field
+import argparse  # noqa: E402
+import contextlib  # noqa: E402
+import math  # noqa: E402
+import time  # noqa: E402
+from collections import defaultdict  # noqa: E402
 
-import numba
-import numpy as np
-import scipy
-from scipy.integrate import solve_ivp
+import numba  # noqa: E402
+import numpy as np  # noqa: E402
+from scipy.integrate import solve_ivp  # noqa: E402
+from scipy.optimize import brentq  # noqa: E402
 
-import hammerstudy
-from hammerstudy.app import build as build_module
-from hammerstudy.kernel import hammer as kernel_hammer
-from hammerstudy.kernel.hammer import PEAK, STAT, pack_parameters
-from hammerstudy.study import simulate as simulate_module
-from hammerstudy.study.simulate import METRIC_NAMES, SEGMENT_METRICS
+import hammerstudy as hs  # noqa: E402
+from hammerstudy.app import build as build_module  # noqa: E402
+from hammerstudy.kernel import hammer as kernel  # noqa: E402
+from hammerstudy.kernel.hammer import A, Counter, Peak, S, Switch  # noqa: E402
+from hammerstudy.kernel.pack import new_record  # noqa: E402
+from hammerstudy.sim import integrate as integrate_module  # noqa: E402
+from hammerstudy.sim import run as run_module  # noqa: E402
+from hammerstudy.sim.integrate import INITIAL_STEP_S, Integrator  # noqa: E402
+from hammerstudy.sim.measure import SEGMENT_METRICS, measure  # noqa: E402
 
-#: The benchmark case: the nominal configuration, 1 s simulated, metrics over 0.5 s.
-SIMULATED_SECONDS = 1.0
-NOMINAL_OVERRIDES = ["sim.duration_s=1.0", "sim.measure_s=0.5"]
-#: Simulated span of the SciPy baselines with ``--quick`` (times scaled to 1 s).
-QUICK_BASELINE_SECONDS = 0.25
-#: Tolerance of the converged reference (ours, tightened until the metrics stop moving).
+WINDOW = ["sim.steady=window", "sim.duration_s=1.0", "sim.measure_s=0.5"]
 CONVERGED_RTOL = 1e-10
-
-#: Targets of the issue.
-TARGET_SIMULATE_SECONDS = 0.05
-TARGET_SPEEDUP_OVER_RK45 = 45.0
-TARGET_METRIC_DIFFERENCE_PERCENT = 0.5
-
-#: Physical metrics compared between solvers (relative difference), in display order;
-#: any other metric of ``_reduce`` that is neither a count nor a diagnostic joins them.
-#: Physical metrics compared between solvers: the simulation's metrics without its
-#: counts and cycle diagnostics, then the hand-arm segments.
-COMPARED_METRICS = tuple(
-    name for name in (*METRIC_NAMES, *SEGMENT_METRICS.values())
-    if not name.endswith(("_per_rev", "_error", "_drift", "_max")) or name.endswith("_pa")
-)
-#: Event counts, compared for equality.
-COUNTED_METRICS = (
-    "striker_bolt_impacts_per_rev",
-    "striker_bolt_contacts_per_rev",
-    "bolt_body_impacts_per_rev",
-)
-#: Cycle diagnostics (small numbers, shown but not part of the difference figure).
-DIAGNOSTIC_METRICS = ("cycle_repeat_error", "cycle_drift", "state_repeat_error")
+TARGET_CALL_S, TARGET_SPEEDUP, TARGET_DIFF_PERCENT = 0.05, 45.0, 0.5
+#: Physical metrics compared between solvers (relative difference); counts must agree.
+COMPARED = ("p_uc_max_pa", "p_uc_min_pa", "blow_frequency_hz", "cycle_frequency_hz",
+            "bit_acc_peak_down_m_s2", "bit_acc_peak_up_m_s2", "bit_acc_rms_m_s2",
+            "handle_acc_rms_m_s2", "handle_acc_hw_rms_m_s2", "handle_acc_peak_down_m_s2",
+            "handle_acc_peak_up_m_s2", "cutting_force_peak_n", "orifice_open_max",
+            "blow_energy_j", "impact_power_w", "chamber_air_mass_mg",
+            *SEGMENT_METRICS.values())
+COUNTS = ("striker_bolt_impacts_per_rev", "striker_bolt_contacts_per_rev",
+          "bolt_body_impacts_per_rev")
+DIAGNOSTICS = ("cycle_repeat_error", "cycle_drift")
+GAPS = (Switch.STRIKER_BOLT_GAP, Switch.BOLT_BIT_GAP, Switch.BOLT_BODY_GAP)
+ONSET_COUNTERS = (Counter.STRIKER_BOLT_ONSETS, Counter.BOLT_BIT_ONSETS,
+                  Counter.BOLT_BODY_ONSETS)
 
 
-def compared_metric_names(metrics: dict[str, float]) -> list[str]:
-    """The physical metrics of ``metrics``: :data:`COMPARED_METRICS` first, then any
-    other metric that is neither a count nor a cycle diagnostic."""
-    known = [name for name in COMPARED_METRICS if name in metrics]
-    others = [
-        name
-        for name in metrics
-        if name not in COMPARED_METRICS
-        and name not in COUNTED_METRICS
-        and name not in DIAGNOSTIC_METRICS
-    ]
-    return known + others
-
-
-def span_overrides(simulated_seconds: float) -> list[str]:
-    """Overrides for ``simulated_seconds`` of simulated time, metrics over its last half."""
-    return [f"sim.duration_s={simulated_seconds:g}", f"sim.measure_s={simulated_seconds / 2:g}"]
-
-
-# ----------------------------------------------------------------------------- timing
-class StageTimer:
-    """Wall time of named functions, collected by wrappers patched into modules."""
-
-    def __init__(self) -> None:
-        self.seconds: dict[str, float] = defaultdict(float)
-
-    def wrap(self, stage: str, function):
-        def timed(*arguments, **keywords):
-            start = time.perf_counter()
-            try:
-                return function(*arguments, **keywords)
-            finally:
-                self.seconds[stage] += time.perf_counter() - start
-
-        return timed
-
-    @contextlib.contextmanager
-    def patched(self, targets: list[tuple[object, str, str]]):
-        """Replace ``module.attribute`` by a timed wrapper (stage name) for the block."""
-        originals = [
-            (module, attribute, getattr(module, attribute)) for module, attribute, _ in targets
-        ]
-        try:
-            for module, attribute, stage in targets:
-                setattr(module, attribute, self.wrap(stage, getattr(module, attribute)))
-            yield self
-        finally:
-            for module, attribute, original in originals:
-                setattr(module, attribute, original)
-
-
-#: Where ``simulate`` spends its time: (module, global name, stage).
-SIMULATE_STAGES = [
-    (build_module, "compose", "composition"),
-    (build_module, "build_case", "case building"),
-    (build_module, "run", "run"),
-    (simulate_module, "static_initial_state", "initial state"),
-    (simulate_module, "pack_parameters", "parameter packing"),
-    (simulate_module, "integrate_dopri5", "integration"),
-    (simulate_module, "integrate_rk4", "integration"),
-    (simulate_module, "_reduce", "post-processing"),
+# ------------------------------------------------------------------ ours, timed by stage
+#: (module, global name, stage) wrapped while ``hs.simulate`` runs.
+STAGES = [
+    (build_module, "compose_checked", "configuration composition (compose, twice)"),
+    (build_module, "build_case", "case building (validation, dataclasses)"),
+    (build_module, "simulate_case", "simulate_case"),
+    (run_module, "static_initial_state", "static initial state"),
+    (integrate_module, "pack_model", "model packing"),
+    (integrate_module, "integrate_dopri5", "integration"),
+    (integrate_module, "integrate_rk4", "integration"),
+    (run_module, "measure", "metrics (measure, exposure)"),
+    (run_module, "exposure_metrics", "metrics (measure, exposure)"),
 ]
-
-
-def timed_call(function, *arguments):
-    """``(seconds, result)`` of one call."""
-    start = time.perf_counter()
-    result = function(*arguments)
-    return time.perf_counter() - start, result
-
-
-@dataclass
-class SimulateTiming:
-    """Repeated timings of ``hammerstudy.simulate`` and the split of one call."""
-
-    totals_s: list[float]
-    stages_s: dict[str, float]  # medians over the instrumented repeats
-    result: object
-
-    @property
-    def median_s(self) -> float:
-        return statistics.median(self.totals_s)
-
-    @property
-    def fastest_s(self) -> float:
-        return min(self.totals_s)
-
-
-def time_simulate(overrides: list[str], repeats: int) -> SimulateTiming:
-    """Median wall time of ``simulate(overrides)`` (already warmed up) and its split.
-
-    The clean repeats run first; the instrumented ones (timing wrappers around the
-    stages) follow, so the wrappers cannot affect the headline figure.
-    """
-    totals = []
-    result = None
-    for _ in range(repeats):
-        seconds, result = timed_call(hammerstudy.simulate, overrides)
-        totals.append(seconds)
-    stage_samples: dict[str, list[float]] = defaultdict(list)
-    for _ in range(repeats):
-        timer = StageTimer()
-        with timer.patched(SIMULATE_STAGES):
-            seconds, _ = timed_call(hammerstudy.simulate, overrides)
-        stage_samples["total"].append(seconds)
-        for stage, stage_seconds in timer.seconds.items():
-            stage_samples[stage].append(stage_seconds)
-    stages = {stage: statistics.median(values) for stage, values in stage_samples.items()}
-    return SimulateTiming(totals, stages, result)
-
-
-def first_call_in_fresh_process(overrides: list[str], empty_numba_cache: bool) -> dict:
-    """Import and first-``simulate`` times in a new interpreter (optionally with an
-    empty numba cache directory, i.e. a true first compilation)."""
-    code = (
-        "import json, time\n"
-        "start = time.perf_counter()\n"
-        "import hammerstudy\n"
-        "imported = time.perf_counter()\n"
-        f"hammerstudy.simulate({overrides!r})\n"
-        "done = time.perf_counter()\n"
-        "print(json.dumps({'import_s': imported - start, 'first_call_s': done - imported}))\n"
-    )
-    environment = dict(os.environ)
-    with tempfile.TemporaryDirectory(prefix="hammerstudy-numba-cache-") as cache_directory:
-        if empty_numba_cache:
-            environment["NUMBA_CACHE_DIR"] = cache_directory
-        completed = subprocess.run(
-            [sys.executable, "-c", code],
-            env=environment,
-            capture_output=True,
-            text=True,
-            check=True,
-        )
-    return json.loads(completed.stdout.strip().splitlines()[-1])
-
-
-# ------------------------------------------------------------------ the SciPy baseline
-@dataclass
-class Problem:
-    """The packed kernel arrays, initial state and sampling grid of one case, built
-    exactly as :func:`hammerstudy.study.simulate.run` builds them."""
-
-    case: object
-    initial_state: np.ndarray
-    parameters: np.ndarray
-    hand_inverse_mass: np.ndarray
-    hand_stiffness: np.ndarray
-    hand_damping: np.ndarray
-    end_time_s: float
-    measure_start_s: float
-    sample_times_s: np.ndarray
-    sample_step_s: float
-    samples_per_revolution: int
-    measured_revolutions: int
-    revolution_s: float
-
-    @property
-    def state_count(self) -> int:
-        return self.initial_state.size
-
-    @property
-    def window(self) -> slice:
-        """The measured revolutions within the sample arrays (closing sample left out)."""
-        return slice(0, self.measured_revolutions * self.samples_per_revolution)
-
-
-def build_problem(overrides: list[str]) -> Problem:
-    case = build_module.build_case(build_module.compose(overrides))
-    if case.settings.record != "measured" or case.settings.initial_state != "static":
-        raise ValueError("the baseline reproduces run() for record=measured, static start only")
-    initial = simulate_module.static_initial_state(case.tool, case.workpiece, case.hand)
-    parameters, inverse_mass, stiffness, damping = pack_parameters(
-        case.tool,
-        case.workpiece,
-        case.hand,
-        handle_reference_m=initial.handle_reference_m,
-        crank_phase_rad=initial.crank_phase_rad,
-    )
-    total, measured, per_revolution, step = simulate_module._revolution_grid(
-        case.tool, case.settings
-    )
-    revolution = case.tool.revolution_s
-    end_time = total * revolution
-    measure_start = (total - measured) * revolution
-    sample_count = int(round((end_time - measure_start) / step)) + 1
-    return Problem(
-        case=case,
-        initial_state=np.ascontiguousarray(initial.state, dtype=np.float64),
-        parameters=parameters,
-        hand_inverse_mass=inverse_mass,
-        hand_stiffness=stiffness,
-        hand_damping=damping,
-        end_time_s=end_time,
-        measure_start_s=measure_start,
-        sample_times_s=measure_start + step * np.arange(sample_count),
-        sample_step_s=step,
-        samples_per_revolution=per_revolution,
-        measured_revolutions=measured,
-        revolution_s=revolution,
-    )
+STAGES_SHOWN = (STAGES[0][2], STAGES[1][2])
 
 
 @contextlib.contextmanager
-def pure_python_kernel():
-    """Make ``rhs.py_func`` and ``switches.py_func`` pure Python: inside them the
-    module-level ``orifice_open_fraction`` is numba's dispatcher, swapped here for its
-    original Python function (restored on exit)."""
-    compiled = kernel_hammer.orifice_open_fraction
-    kernel_hammer.orifice_open_fraction = compiled.py_func
+def stage_timer(seconds: dict, last_record: list):
+    """Wrap the :data:`STAGES` with timers adding to ``seconds``; keeps the integrators'
+    last ``Record`` in ``last_record``."""
+    originals = [(m, name, getattr(m, name)) for m, name, _ in STAGES]
+
+    def wrap(function, stage):
+        def timed(*args, **kwargs):
+            start = time.perf_counter()
+            try:
+                return function(*args, **kwargs)
+            finally:
+                seconds[stage] += time.perf_counter() - start
+                if stage == "integration":
+                    last_record[:] = [args[-1]]
+        return timed
+
     try:
-        for function in (kernel_hammer.rhs.py_func, kernel_hammer.switches.py_func):
-            compiled_names = [
-                name
-                for name in function.__code__.co_names
-                if isinstance(vars(kernel_hammer).get(name), numba.core.dispatcher.Dispatcher)
-            ]
-            if compiled_names:
-                raise RuntimeError(f"{function.__name__} still calls compiled {compiled_names}")
+        for (module, name, stage), (_, _, function) in zip(STAGES, originals, strict=True):
+            setattr(module, name, wrap(function, stage))
         yield
     finally:
-        kernel_hammer.orifice_open_fraction = compiled
+        for module, name, function in originals:
+            setattr(module, name, function)
 
 
-class PythonRightHandSide:
-    """``f(t, y)`` for SciPy around the kernel's Python right-hand side; counts calls."""
+def time_simulate(overrides: list[str], repeats: int) -> dict:
+    """Warm ``hs.simulate(overrides)`` calls, each with its stages timed; the split is
+    that of the median call. Only the counters of each call are kept: with the earlier
+    calls' results (~25 MB of records each) kept alive, later calls ran ~60 % slower."""
+    totals, splits, counters, result = [], [], [], None
+    for _ in range(repeats):
+        seconds, record = defaultdict(float), []
+        result = None  # let the previous call's arrays be reused
+        with stage_timer(seconds, record):
+            start = time.perf_counter()
+            result = hs.simulate(overrides)
+            totals.append(time.perf_counter() - start)
+        splits.append(seconds)
+        counters.append(record.pop().counters.copy())
+    median = sorted(range(repeats), key=totals.__getitem__)[repeats // 2]
+    return {"totals": totals, "median": totals[median], "split": splits[median],
+            "integration": splits[median]["integration"], "result": result,
+            "counters": counters[median],
+            "calls": float(counters[median][Counter.RHS_CALLS])}
 
-    def __init__(self, problem: Problem) -> None:
-        self.problem = problem
-        self.derivative = np.empty(problem.state_count)
-        self.auxiliary = np.empty(int(kernel_hammer.A.SIZE))
-        self.work = np.empty(max(problem.hand_inverse_mass.shape[0], 1))
-        self.function = kernel_hammer.rhs.py_func
+
+# ------------------------------------------------------------------ the SciPy baselines
+@contextlib.contextmanager
+def pure_python_kernel():
+    """Swap the kernel's compiled helpers for their Python functions, so that
+    ``rhs.py_func`` and ``switches.py_func`` run no compiled code."""
+    names = ("orifice_open_fraction", "nozzle_mass_flux")
+    saved = {name: getattr(kernel, name) for name in names}
+    try:
+        for name in names:
+            setattr(kernel, name, saved[name].py_func)
+        for function in (kernel.rhs.py_func, kernel.switches.py_func):
+            left = [n for n in function.__code__.co_names
+                    if isinstance(getattr(kernel, n, None), numba.core.dispatcher.Dispatcher)]
+            if left:
+                raise RuntimeError(f"{function.__name__} still calls compiled {left}")
+        yield
+    finally:
+        for name, function in saved.items():
+            setattr(kernel, name, function)
+
+
+class PythonRHS:
+    """``f(t, y)`` for solve_ivp: the mode from the switching functions' signs at ``y``,
+    then the kernel's right-hand side (pure Python); counts calls."""
+
+    def __init__(self, model, n_states: int) -> None:
+        self.model = model
+        self.sw = np.empty(int(Switch.COUNT))
+        self.mode = np.empty(int(Switch.COUNT))
+        self.dy = np.empty(n_states)
+        self.aux = np.empty(int(A.SIZE))
+        self.work = np.empty(max(model.hand_inverse_mass.shape[0], 1))
         self.calls = 0
 
-    def evaluate(self, time_s, state):
-        """Fill ``self.derivative`` and ``self.auxiliary`` at ``(time_s, state)``."""
-        problem = self.problem
-        self.function(
-            time_s,
-            state,
-            problem.parameters,
-            problem.hand_inverse_mass,
-            problem.hand_stiffness,
-            problem.hand_damping,
-            self.derivative,
-            self.auxiliary,
-            self.work,
-        )
+    def evaluate(self, t, y):
+        p, minv, k, c = self.model
+        kernel.switches.py_func(y, p, self.sw)
+        np.greater(self.sw, 0.0, out=self.mode, casting="unsafe")
+        kernel.rhs.py_func(t, y, p, minv, k, c, self.mode, self.dy, self.aux, self.work)
 
-    def __call__(self, time_s, state):
+    def __call__(self, t, y):
         self.calls += 1
-        self.evaluate(time_s, state)
-        return self.derivative.copy()  # SciPy keeps the returned arrays
+        self.evaluate(t, y)
+        return self.dy.copy()  # solve_ivp keeps the arrays it is given
 
 
-def scipy_tolerances(problem: Problem, rtol: float) -> tuple[np.ndarray, np.ndarray]:
-    """``(rtol, atol)`` vectors that give SciPy the error norm of our DOPRI5 at ``rtol``.
+class Problem:
+    """The window of ``overrides`` exactly as ``sim.run._window`` builds it."""
 
-    Ours: ``e_i / (rtol (scale_i + weight_i max|y_i|))``; SciPy: ``e_i / (atol_i +
-    rtol_i max|y_i|)``. So ``atol = rtol scale`` and ``rtol_i = rtol weight_i``
-    (weight 1 for pressure and density, 0 elsewhere), floored at SciPy's minimum
-    ``100 eps``.
-    """
-    hand_count = (problem.state_count - kernel_hammer.N_TOOL_STATES) // 2
-    scale, relative_weight = simulate_module._error_scales(hand_count)
-    relative = np.maximum(rtol * relative_weight, 100.0 * np.finfo(float).eps)
-    return relative, rtol * scale
-
-
-@dataclass
-class BaselineRun:
-    """One SciPy solve: timings, call counts and the metrics from ``_reduce``."""
-
-    method: str
-    integration_s: float
-    sampling_s: float
-    reduction_s: float
-    integration_calls: int
-    sampling_calls: int
-    jacobian_evaluations: int
-    metrics: dict[str, float]
-    regime: str
-    states: np.ndarray = field(repr=False)
-
-    @property
-    def total_s(self) -> float:
-        return self.integration_s + self.sampling_s + self.reduction_s
+    def __init__(self, overrides: list[str]) -> None:
+        self.case = case = hs.default_case(overrides)
+        s = case.settings
+        if s.record != "measured" or s.starts[0] != "static":
+            raise ValueError("the baseline reproduces sim.record=measured from a static start")
+        static, handle_reference = run_module.static_initial_state(case.tool, case.workpiece,
+                                                                   case.hand)
+        self.integrator = Integrator(case.tool, case.workpiece, case.hand, s,
+                                     handle_reference_m=handle_reference)
+        self.y0 = static.state
+        self.T = T = self.integrator.revolution_s
+        self.total = max(int(math.floor(s.duration_s / T + 1e-9)), 2)
+        self.measured = min(max(int(round(s.measure_s / T)), 1), self.total - 1)
+        self.per_rev = self.integrator.per_rev
+        self.t0, self.t_end = (self.total - self.measured) * T, self.total * T
+        self.dt = T / self.per_rev
+        self.times = self.t0 + self.dt * np.arange(self.measured * self.per_rev + 1)
 
 
-def extremes(derivatives: np.ndarray, auxiliary: np.ndarray) -> np.ndarray:
-    """The ``peaks`` array of the integrators (:class:`PEAK`) over the given points."""
-    peaks = np.empty(int(PEAK.SIZE))
-    bit, body = derivatives[:, kernel_hammer.S.V_BIT], derivatives[:, kernel_hammer.S.V_BODY]
-    peaks[PEAK.BIT_ACC_MAX], peaks[PEAK.BIT_ACC_MIN] = bit.max(), bit.min()
-    peaks[PEAK.BODY_ACC_MAX], peaks[PEAK.BODY_ACC_MIN] = body.max(), body.min()
-    peaks[PEAK.CUTTING_MAX] = auxiliary[:, kernel_hammer.A.F_CUTTING].max()
-    return peaks
-
-
-def run_scipy_baseline(problem: Problem, method: str, rtol: float) -> BaselineRun:
-    """Integrate with ``solve_ivp(method)`` and reduce the samples to our metrics.
-
-    As in ours, the states on the sampling grid come from the dense output, and the
-    extremes of the bit and body accelerations and the cutting force are taken over
-    the samples and the step ends in the measured window.
-    """
-    right_hand_side = PythonRightHandSide(problem)
-    relative_tolerance, absolute_tolerance = scipy_tolerances(problem, rtol)
-    settings = problem.case.settings
+def run_scipy(problem: Problem, method: str, rtol: float) -> dict:
+    """solve_ivp over the window, the sampling pass of ours, and ``measure``."""
+    integ, model = problem.integrator, problem.integrator.model
+    ns = problem.y0.size
+    f = PythonRHS(model, ns)
     with pure_python_kernel():
         start = time.perf_counter()
-        solution = solve_ivp(
-            right_hand_side,
-            (0.0, problem.end_time_s),
-            problem.initial_state.copy(),
-            method=method,
-            dense_output=True,
-            rtol=relative_tolerance,
-            atol=absolute_tolerance,
-            max_step=settings.max_step_s,
-            first_step=1e-6,  # as ours (h_init in run())
-        )
-        if solution.status != 0:
-            raise RuntimeError(f"solve_ivp {method} failed: {solution.message}")
-        states = np.ascontiguousarray(solution.sol(problem.sample_times_s).T)
-        integration_s = time.perf_counter() - start
-        integration_calls = right_hand_side.calls
+        sol = solve_ivp(f, (0.0, problem.t_end), problem.y0.copy(), method=method,
+                        dense_output=True, atol=rtol * integ.scale,
+                        rtol=np.maximum(rtol * integ.rel, 100 * np.finfo(float).eps),
+                        max_step=problem.case.settings.max_step_s, first_step=INITIAL_STEP_S)
+        if sol.status != 0:
+            raise RuntimeError(f"solve_ivp {method}: {sol.message}")
+        states = sol.sol(problem.times)
+        integration = time.perf_counter() - start
+        calls = f.calls
 
-        # the sampling pass of ours (_sample): derivatives and aux at every sample and
-        # step end, contact onsets from sign changes of the switching functions
+        # the sampling pass: derivatives and aux at every sample; the extremes over the
+        # samples and the step ends in the window (as the integrators track them);
+        # contact onsets located on the dense output where a gap changes sign
         start = time.perf_counter()
-        sample_count = states.shape[0]
-        derivatives = np.empty_like(states)
-        auxiliary = np.empty((sample_count, int(kernel_hammer.A.SIZE)))
-        switching = np.empty((sample_count, kernel_hammer.N_SWITCHES))
-        switch_function = kernel_hammer.switches.py_func
-        for index in range(sample_count):
-            right_hand_side.evaluate(problem.sample_times_s[index], states[index])
-            derivatives[index] = right_hand_side.derivative
-            auxiliary[index] = right_hand_side.auxiliary
-            switch_function(states[index], problem.parameters, switching[index])
-        step_ends = np.flatnonzero(solution.t > problem.measure_start_s)
-        step_derivatives = np.empty((step_ends.size, problem.state_count))
-        step_auxiliary = np.empty((step_ends.size, int(kernel_hammer.A.SIZE)))
-        for row, index in enumerate(step_ends):
-            right_hand_side.evaluate(solution.t[index], solution.y[:, index])
-            step_derivatives[row] = right_hand_side.derivative
-            step_auxiliary[row] = right_hand_side.auxiliary
-        peaks = extremes(
-            np.vstack([derivatives, step_derivatives]), np.vstack([auxiliary, step_auxiliary])
-        )
-        statistics_array = np.zeros(int(STAT.SIZE))
-        onset_times = np.empty(0)
-        for switch, stat_index in (
-            (0, STAT.STRIKER_BOLT_ONSETS),
-            (1, STAT.BOLT_BIT_ONSETS),
-            (2, STAT.BOLT_BODY_ONSETS),
-        ):
-            values = switching[:, switch]
-            onsets = np.flatnonzero((values[:-1] <= 0.0) & (values[1:] > 0.0)) + 1
-            statistics_array[stat_index] = onsets.size
-            if switch == 0:
-                onset_times = problem.sample_times_s[onsets]
-        sampling_s = time.perf_counter() - start
+        n = problem.times.size
+        rec = new_record(ns, first_sample_s=problem.t0, sample_step_s=problem.dt, samples=n,
+                         count_from_s=problem.t0, max_onsets=64 * problem.measured + 64)
+        gaps = np.empty((len(GAPS), n))
+        for j, t in enumerate(problem.times):
+            f.evaluate(t, states[:, j])
+            rec.states[:, j], rec.derivatives[:, j], rec.aux[:, j] = states[:, j], f.dy, f.aux
+            gaps[:, j] = f.sw[list(GAPS)]
+        ends = np.flatnonzero(sol.t > problem.t0)
+        end_dy, end_aux = np.empty((ns, ends.size)), np.empty((int(A.SIZE), ends.size))
+        for col, i in enumerate(ends):
+            f.evaluate(sol.t[i], sol.y[:, i])
+            end_dy[:, col], end_aux[:, col] = f.dy, f.aux
+        dy = np.hstack([rec.derivatives, end_dy])
+        cutting = np.hstack([rec.aux, end_aux])[A.F_CUTTING]
+        rec.peaks[[Peak.BIT_ACC_MAX, Peak.BIT_ACC_MIN]] = dy[S.V_BIT].max(), dy[S.V_BIT].min()
+        rec.peaks[[Peak.BODY_ACC_MAX, Peak.BODY_ACC_MIN]] = (dy[S.V_BODY].max(),
+                                                             dy[S.V_BODY].min())
+        rec.peaks[Peak.CUTTING_MAX] = cutting.max()
+        for row, (k, counter) in enumerate(zip(GAPS, ONSET_COUNTERS, strict=True)):
+            for j in np.flatnonzero((gaps[row, :-1] <= 0.0) & (gaps[row, 1:] > 0.0)):
+                def gap(t, k=k):
+                    kernel.switches.py_func(sol.sol(t), model.parameters, f.sw)
+                    return f.sw[k]
+                t_on = brentq(gap, problem.times[j], problem.times[j + 1], xtol=1e-13)
+                if k == Switch.STRIKER_BOLT_GAP:
+                    m = int(rec.counters[counter])
+                    rec.onset_times[m] = t_on
+                    rec.onset_velocities[m] = sol.sol(t_on)[S.V_STRIKER]
+                rec.counters[counter] += 1
+        sampling = time.perf_counter() - start
 
     start = time.perf_counter()
-    metrics, regime = simulate_module._reduce(
-        states,
-        derivatives,
-        auxiliary,
-        problem.window,
-        problem.samples_per_revolution,
-        problem.sample_step_s,
-        statistics_array,
-        onset_times,
-        peaks,
-        problem.measured_revolutions,
-        problem.revolution_s,
-        problem.case.hand,
-        settings,
-    )
-    reduction_s = time.perf_counter() - start
-    return BaselineRun(
-        method=method,
-        integration_s=integration_s,
-        sampling_s=sampling_s,
-        reduction_s=reduction_s,
-        integration_calls=integration_calls,
-        sampling_calls=sample_count,
-        jacobian_evaluations=int(solution.njev),
-        metrics=metrics,
-        regime=regime,
-        states=states,
-    )
+    metrics, regime = measure(rec, revolutions=problem.measured, per_rev=problem.per_rev,
+                              revolution_s=problem.T, hand=problem.case.hand,
+                              striker_mass_kg=problem.case.tool.mass_striker_kg,
+                              chamber_area_m2=problem.case.tool.upper_chamber_area_m2)
+    reduction = time.perf_counter() - start
+    return {"integration": integration, "wall": integration + sampling + reduction,
+            "calls": float(calls), "njev": int(sol.njev), "metrics": metrics,
+            "regime": regime, "states": rec.states[:, :-1].T}
 
 
-# ----------------------------------------------------------------- per-call RHS costs
-_AUXILIARY_SIZE = int(kernel_hammer.A.SIZE)
-_BIT_VELOCITY = int(kernel_hammer.S.V_BIT)
-
-
-@numba.njit(cache=False)
-def _evaluate_compiled_rhs(times, states, parameters, inverse_mass, stiffness, damping, repeats):
-    """Call the compiled ``rhs`` at every sample, ``repeats`` times; returns a checksum."""
-    derivative = np.empty(states.shape[1])
-    auxiliary = np.empty(_AUXILIARY_SIZE)
-    work = np.empty(max(inverse_mass.shape[0], 1))
+# ------------------------------------------------------------------ one RHS call
+@numba.njit
+def _compiled_calls(times, states, p, minv, k, c, repeats):
+    ns = states.shape[1]
+    dy, aux = np.empty(ns), np.empty(kernel.AUX_SIZE)
+    work = np.empty(max(minv.shape[0], 1))
+    sw, mode = np.empty(kernel.N_SWITCHES), np.empty(kernel.N_SWITCHES)
     checksum = 0.0
     for _ in range(repeats):
-        for index in range(states.shape[0]):
-            kernel_hammer.rhs(
-                times[index],
-                states[index],
-                parameters,
-                inverse_mass,
-                stiffness,
-                damping,
-                derivative,
-                auxiliary,
-                work,
-            )
-            checksum += derivative[_BIT_VELOCITY]
+        for j in range(states.shape[0]):
+            kernel.switches(states[j], p, sw)
+            for i in range(sw.shape[0]):
+                mode[i] = 1.0 if sw[i] > 0.0 else 0.0
+            kernel.rhs(times[j], states[j], p, minv, k, c, mode, dy, aux, work)
+            checksum += dy[7]
     return checksum
 
 
 def rhs_microseconds(problem: Problem, states: np.ndarray) -> tuple[float, float]:
-    """Cost of one right-hand-side call [µs], compiled and pure Python (the SciPy
-    wrapper included), over the measured samples of our run."""
-    times = problem.sample_times_s
-    states = np.ascontiguousarray(states)  # one sample per row, as the integrators pass it
-    arguments = (
-        times,
-        states,
-        problem.parameters,
-        problem.hand_inverse_mass,
-        problem.hand_stiffness,
-        problem.hand_damping,
-    )
-    _evaluate_compiled_rhs(*arguments, 1)  # compile
-    repeats = 20
+    """One RHS call with the mode from the signs [µs], compiled and pure Python (the
+    solve_ivp wrapper included), over the states of our measured window."""
+    states = np.ascontiguousarray(states)
+    times = problem.times[: states.shape[0]]
+    args = (times, states, *problem.integrator.model)
+    _compiled_calls(*args, 1)
     start = time.perf_counter()
-    _evaluate_compiled_rhs(*arguments, repeats)
-    compiled_us = (time.perf_counter() - start) / (repeats * states.shape[0]) * 1e6
-
-    right_hand_side = PythonRightHandSide(problem)
+    _compiled_calls(*args, 20)
+    compiled = (time.perf_counter() - start) / (20 * states.shape[0]) * 1e6
+    f = PythonRHS(problem.integrator.model, states.shape[1])
     subset = range(0, states.shape[0], max(states.shape[0] // 5000, 1))
     with pure_python_kernel():
         start = time.perf_counter()
-        for index in subset:
-            right_hand_side(times[index], states[index])
-        python_us = (time.perf_counter() - start) / len(subset) * 1e6
-    return compiled_us, python_us
+        for j in subset:
+            f(times[j], states[j])
+        python = (time.perf_counter() - start) / len(subset) * 1e6
+    return compiled, python
 
 
-# ------------------------------------------------------------------------ measurements
-@dataclass
-class Comparison:
-    """One row of the comparison: a method, its times for 1 s simulated and its metrics
-    next to those of our solver on the same span."""
-
-    method: str
-    short_name: str
-    total_s: float
-    integration_s: float
-    rhs_calls: float
-    rhs_calls_note: str
-    metrics: dict[str, float]
-    regime: str
-    reference_metrics: dict[str, float]
-
-    def largest_difference(self) -> tuple[float, str]:
-        """Largest relative difference over the physical metrics [%] and its metric."""
-        return max(
-            (relative_difference(self.metrics[name], self.reference_metrics[name]) * 100.0, name)
-            for name in compared_metric_names(self.reference_metrics)
-            if name in self.metrics
-        )
-
-
-@dataclass
-class Measurements:
-    """Everything one benchmark run measured."""
-
-    repeats: int
-    rk4_repeats: int
-    first_call_s: float
-    cold_start: dict | None
-    ours: SimulateTiming
-    rk4: SimulateTiming
-    converged: SimulateTiming
-    problem: Problem
-    baseline_problem: Problem
-    baseline_reference: object  # our SimulationResult over the baseline span
-    baseline_time_scale: float
-    baselines: list[BaselineRun]
-    compiled_rhs_us: float
-    python_rhs_us: float
-    scipy_rtol: float
-
-    @property
-    def ours_result(self):
-        return self.ours.result
-
-    def comparisons(self) -> list[Comparison]:
-        ours = self.ours_result
-        scale = self.baseline_time_scale
-        rows = [
-            Comparison(
-                "ours: hs.simulate (DOPRI5, compiled)",
-                "ours",
-                self.ours.median_s,
-                self.ours.stages_s["integration"],
-                ours.stats["rhs_calls"],
-                "",
-                ours.metrics,
-                ours.regime,
-                ours.metrics,
-            )
-        ]
-        for baseline in self.baselines:
-            note = " (scaled)" if scale != 1.0 else ""
-            if baseline.jacobian_evaluations:
-                note += f", incl. {baseline.jacobian_evaluations} FD Jacobians"
-            rows.append(
-                Comparison(
-                    f"solve_ivp {baseline.method} (Python RHS)",
-                    baseline.method,
-                    baseline.total_s,
-                    baseline.integration_s,
-                    baseline.integration_calls * scale,
-                    note,
-                    baseline.metrics,
-                    baseline.regime,
-                    self.baseline_reference.metrics,
-                )
-            )
-        rk4 = self.rk4.result
-        rows.append(
-            Comparison(
-                "RK4 fixed 1e-6 s: hs.simulate solver=rk4",
-                "RK4 1e-6",
-                self.rk4.median_s,
-                self.rk4.stages_s["integration"],
-                rk4.stats["rhs_calls"],
-                "",
-                rk4.metrics,
-                rk4.regime,
-                ours.metrics,
-            )
-        )
-        converged = self.converged.result
-        rows.append(
-            Comparison(
-                f"ours at sim.rtol={CONVERGED_RTOL:g} (converged reference)",
-                f"ours {CONVERGED_RTOL:g}",
-                self.converged.median_s,
-                self.converged.stages_s["integration"],
-                converged.stats["rhs_calls"],
-                "",
-                converged.metrics,
-                converged.regime,
-                ours.metrics,
-            )
-        )
-        return rows
-
-
-def measure(quick: bool, repeats: int, scipy_rtol: float | None) -> Measurements:
-    """Run every measurement, in sequence (nothing runs in parallel)."""
-    baseline_seconds = QUICK_BASELINE_SECONDS if quick else SIMULATED_SECONDS
-
-    # 1. ours: the first call of this process, then the warm timings and their split
-    first_call_s, _ = timed_call(hammerstudy.simulate, NOMINAL_OVERRIDES)
-    ours = time_simulate(NOMINAL_OVERRIDES, repeats)
-    cold_start = None if quick else first_call_in_fresh_process(NOMINAL_OVERRIDES, True)
-    problem = build_problem(NOMINAL_OVERRIDES)
-    compiled_rhs_us, python_rhs_us = rhs_microseconds(problem, ours.result.states)
-
-    # 2. SciPy baselines, with --quick over a shorter span (ours rerun on that span)
-    if baseline_seconds == SIMULATED_SECONDS:
-        baseline_problem, baseline_reference = problem, ours.result
-    else:
-        baseline_overrides = span_overrides(baseline_seconds)
-        baseline_problem = build_problem(baseline_overrides)
-        baseline_reference = hammerstudy.simulate(baseline_overrides)
-    time_scale = SIMULATED_SECONDS / baseline_problem.end_time_s
-    if baseline_seconds == SIMULATED_SECONDS:
-        time_scale = 1.0  # the span is 1 s rounded down to whole revolutions, as ours
-    if scipy_rtol is None:
-        scipy_rtol = baseline_problem.case.settings.rtol  # the same tolerance as ours
-    baselines = [
-        run_scipy_baseline(baseline_problem, method, scipy_rtol) for method in ("RK45", "LSODA")
-    ]
-    for baseline in baselines:
-        baseline.integration_s *= time_scale
-        baseline.sampling_s *= time_scale
-        baseline.reduction_s *= time_scale
-
-    # 3. fixed-step RK4 at 1e-6 s through simulate (warmed up on a short span)
-    hammerstudy.simulate(["sim.duration_s=0.05", "sim.measure_s=0.02", "solver=rk4"])
-    rk4_repeats = max(repeats // 2, 3)
-    rk4 = time_simulate([*NOMINAL_OVERRIDES, "solver=rk4"], rk4_repeats)
-    if rk4.result.info["config"]["sim"]["method"] != "rk4":
-        raise RuntimeError("solver=rk4 did not select the RK4 integrator")
-
-    # 4. the accuracy reference: ours at a tolerance where the metrics have converged
-    converged = time_simulate([*NOMINAL_OVERRIDES, f"sim.rtol={CONVERGED_RTOL:g}"], 5)
-
-    return Measurements(
-        repeats=repeats,
-        rk4_repeats=rk4_repeats,
-        first_call_s=first_call_s,
-        cold_start=cold_start,
-        ours=ours,
-        rk4=rk4,
-        converged=converged,
-        problem=problem,
-        baseline_problem=baseline_problem,
-        baseline_reference=baseline_reference,
-        baseline_time_scale=time_scale,
-        baselines=baselines,
-        scipy_rtol=scipy_rtol,
-        compiled_rhs_us=compiled_rhs_us,
-        python_rhs_us=python_rhs_us,
-    )
-
-
-# ---------------------------------------------------------------------------- output
-def relative_difference(value: float, reference: float) -> float:
+# ------------------------------------------------------------------ output
+def difference(value: float, reference: float) -> float:
+    """Relative difference [%]."""
     if reference == 0.0:
         return 0.0 if value == 0.0 else math.inf
-    return abs(value - reference) / abs(reference)
+    return abs(value / reference - 1.0) * 100.0
 
 
-def machine_information() -> list[str]:
-    cpu_model = platform.processor() or "unknown"
-    with contextlib.suppress(OSError), open("/proc/cpuinfo") as cpuinfo:
-        for line in cpuinfo:
-            if line.startswith("model name"):
-                cpu_model = line.split(":", 1)[1].strip()
-                break
-    try:
-        usable = len(os.sched_getaffinity(0))
-    except AttributeError:
-        usable = os.cpu_count()
-    threads = ", ".join(
-        f"{name}={os.environ[name]}"
-        for name in (
-            "OMP_NUM_THREADS",
-            "OPENBLAS_NUM_THREADS",
-            "MKL_NUM_THREADS",
-            "NUMBA_NUM_THREADS",
-        )
-    )
-    return [
-        f"CPU: {cpu_model}; {os.cpu_count()} logical CPUs, {usable} usable by this process",
-        f"load average (1, 5, 15 min) at start: {load_average()}",
-        f"Python {platform.python_version()} on {platform.platform()}",
-        f"numba {numba.__version__}, numpy {np.__version__}, scipy {scipy.__version__}, "
-        f"hammerstudy {hammerstudy.__version__}",
-        f"threads pinned: {threads}",
-        f"run started {time.strftime('%Y-%m-%d %H:%M:%S %Z')}",
-    ]
+def largest(metrics: dict, reference: dict) -> tuple[float, str]:
+    return max((difference(metrics[m], reference[m]), m) for m in COMPARED if m in reference)
 
 
-def load_average() -> str:
-    return ", ".join(f"{value:.2f}" for value in os.getloadavg())
-
-
-def print_table(headers: list[str], rows: list[list[str]]) -> None:
-    """A plain-text table: first column left-aligned, the others right-aligned."""
-    widths = [
-        max(len(headers[column]), *(len(row[column]) for row in rows))
-        for column in range(len(headers))
-    ]
-
-    def line(cells: list[str]) -> str:
-        return "  ".join(
-            cell.ljust(width) if column == 0 else cell.rjust(width)
-            for column, (cell, width) in enumerate(zip(cells, widths, strict=True))
-        ).rstrip()
-
-    print(line(headers))
-    print("  ".join("-" * width for width in widths))
-    for row in rows:
-        print(line(row))
-
-
-def seconds_text(seconds: float) -> str:
-    """Four significant-ish decimals below a second, three above."""
-    return f"{seconds:.4f}" if seconds < 1.0 else f"{seconds:.3f}"
-
-
-def verdict(met: bool) -> str:
-    return "MET" if met else "NOT MET"
-
-
-def print_span(measurements: Measurements) -> None:
-    problem = measurements.problem
-    revolutions = int(round(problem.end_time_s / problem.revolution_s))
-    print(
-        f"Simulated span: {problem.end_time_s:.6f} s = {revolutions} crank revolutions "
-        f"(1 s rounded down to whole revolutions), metrics over the last "
-        f"{problem.measured_revolutions}; {problem.sample_times_s.size:,} samples at "
-        f"{1.0 / problem.sample_step_s:.1f} Hz; regime of our run: "
-        f"{measurements.ours_result.regime}"
-    )
-    ours_rtol = measurements.problem.case.settings.rtol
-    print(
-        f"Tolerances: ours rtol = {ours_rtol:g}; SciPy rtol = {measurements.scipy_rtol:g} "
-        "with the same error norm (atol = rtol * scale and relative control on P_UC and "
-        "rho_UC only, as _error_scales), max_step and first step as ours"
-    )
-    if measurements.baseline_time_scale != 1.0:
-        span = measurements.baseline_problem.end_time_s
-        print(
-            f"--quick: the SciPy baselines ran over {span:.6f} s simulated; their times "
-            "and call counts are scaled by "
-            f"{measurements.baseline_time_scale:.3f} to 1 s, their metrics compared with our "
-            f"solver over the same short span."
-        )
-    print()
-
-
-def print_comparison(measurements: Measurements) -> None:
-    comparisons = measurements.comparisons()
-    ours = comparisons[0]
-    rows = []
-    for comparison in comparisons:
-        if comparison is ours:
-            difference = "0 (reference)"
-        else:
-            value, metric = comparison.largest_difference()
-            difference = f"{value:.3f} ({metric})"
-        rows.append(
-            [
-                comparison.method,
-                seconds_text(comparison.total_s),
-                seconds_text(comparison.integration_s),
-                f"{comparison.total_s / ours.total_s:.1f}",
-                f"{comparison.integration_s / ours.integration_s:.1f}",
-                f"{comparison.rhs_calls:,.0f}{comparison.rhs_calls_note}",
-                difference,
-            ]
-        )
-    print("Comparison (1 s simulated; time ratios: method / ours, larger = ours faster)")
-    print_table(
-        [
-            "method",
-            "wall [s]",
-            "integration [s]",
-            "ratio (wall)",
-            "ratio (integration)",
-            "RHS evaluations",
-            "max metric diff vs ours [%]",
-        ],
-        rows,
-    )
-    print(
-        f"  wall: ours and RK4 the whole simulate call, composition to metrics (median of "
-        f"{measurements.repeats} resp. {measurements.rk4_repeats} warm calls); SciPy: "
-        "solve_ivp + sampling pass (Python RHS at every sample) + _reduce, from the packed "
-        "arrays (no configuration composition), one run each."
-    )
-    print(
-        "  integration: ours integrate_dopri5 / integrate_rk4 (dense output and the RHS at "
-        "every sample included); SciPy the solve_ivp call and its dense output on the grid."
-    )
-    print(
-        "  RHS evaluations: inside the integrator (SciPy: every call of fun, finite-difference "
-        f"Jacobians included), not the {measurements.problem.sample_times_s.size:,} "
-        "sample-point evaluations."
-    )
-    print()
-
-    rows = []
-    for comparison in comparisons:
-        rows.append(
-            [
-                comparison.method,
-                f"{comparison.total_s * 1e3:.1f}",
-                f"{comparison.integration_s * 1e3:.1f}",
-                f"{comparison.integration_s / comparison.rhs_calls * 1e6:.3f}",
-            ]
-        )
-    print("Absolute figures")
-    print_table(
-        [
-            "method",
-            "wall ms / simulated s",
-            "integration ms / simulated s",
-            "integration µs / RHS call",
-        ],
-        rows,
-    )
-    print(
-        f"  one RHS call alone: compiled {measurements.compiled_rhs_us:.3f} µs, pure Python "
-        f"{measurements.python_rhs_us:.1f} µs (SciPy wrapper and copy included): "
-        f"{measurements.python_rhs_us / measurements.compiled_rhs_us:.0f}x"
-    )
-    print()
-
-
-def print_split(measurements: Measurements) -> None:
-    stages = measurements.ours.stages_s
-    total = stages["total"]
-    inside_run = ("initial state", "parameter packing", "integration", "post-processing")
-    run_rest = stages["run"] - sum(stages.get(stage, 0.0) for stage in inside_run)
-    simulate_rest = total - sum(stages[stage] for stage in ("composition", "case building", "run"))
-    split = [
-        ("configuration composition (Hydra compose)", stages["composition"]),
-        ("case building (validation, dataclasses, config hash)", stages["case building"]),
-        ("static initial state", stages["initial state"]),
-        ("parameter packing", stages["parameter packing"]),
-        ("integration (integrate_dopri5, sampling included)", stages["integration"]),
-        ("post-processing (_reduce: metrics, regime)", stages["post-processing"]),
-        ("rest of run() (allocation, result)", run_rest),
-        ("rest of simulate()", simulate_rest),
-        ("total (instrumented call)", total),
-    ]
-    print(f"Our simulate call, split (medians of {measurements.repeats} instrumented calls)")
-    print_table(
-        ["stage", "ms", "share [%]"],
-        [[name, f"{seconds * 1e3:.2f}", f"{seconds / total * 100:.1f}"] for name, seconds in split],
-    )
-    result = measurements.ours_result
-    print(
-        f"  post-processing share: {stages['post-processing'] / total * 100:.1f} % of the "
-        f"whole call, {stages['post-processing'] / stages['run'] * 100:.1f} % of run()"
-    )
-    print(
-        f"  our integrator: {result.stats['accepted_steps']:,.0f} accepted, "
-        f"{result.stats['rejected_steps']:,.0f} rejected steps, "
-        f"{result.stats['event_retries']:,.0f} steps cut short at a switch"
-    )
-    print(
-        f"  first call in this process (numba cache as found on disk): "
-        f"{measurements.first_call_s:.3f} s"
-    )
-    if measurements.cold_start is not None:
-        print(
-            f"  first call in a fresh process with an empty numba cache (true compile): "
-            f"{measurements.cold_start['first_call_s']:.2f} s, after an import of "
-            f"{measurements.cold_start['import_s']:.2f} s"
-        )
-    print(
-        "  warm calls (ours) [s]: "
-        + ", ".join(f"{seconds:.4f}" for seconds in measurements.ours.totals_s)
-        + f"; median {measurements.ours.median_s:.4f}, fastest {measurements.ours.fastest_s:.4f}"
-    )
-    print()
-
-
-def _metric_cell(name: str, metrics: dict, reference: dict) -> str:
-    if name not in metrics:
-        return "-"
-    if name in COUNTED_METRICS:
-        return "=" if metrics[name] == reference[name] else f"{metrics[name]:g}"
-    if name in DIAGNOSTIC_METRICS:
-        return f"{metrics[name]:.4g}"
-    return f"{relative_difference(metrics[name], reference[name]) * 100:.3f}"
-
-
-def print_metrics(measurements: Measurements) -> None:
-    ours = measurements.ours_result
-    references = [("ours", ours)]
-    if measurements.baseline_time_scale != 1.0:
-        span = measurements.baseline_problem.end_time_s
-        references = [
-            ("ours (1 s)", ours),
-            (f"ours ({span:.3f} s)", measurements.baseline_reference),
-        ]
-    others = measurements.comparisons()[1:]
-    rows = []
-    for name in (*compared_metric_names(ours.metrics), *COUNTED_METRICS, *DIAGNOSTIC_METRICS):
-        if name not in ours.metrics:
-            continue
-        rows.append(
-            [name]
-            + [f"{reference.metrics[name]:.6g}" for _, reference in references]
-            + [_metric_cell(name, other.metrics, other.reference_metrics) for other in others]
-        )
-    rows.append(
-        ["regime"]
-        + [reference.regime for _, reference in references]
-        + [other.regime for other in others]
-    )
-    print("Metrics: ours, and the others' relative difference to ours on the same span [%]")
-    print_table(
-        ["metric"] + [label for label, _ in references] + [other.short_name for other in others],
-        rows,
-    )
-    print("  counts: '=' when equal to ours, else the value; cycle diagnostics: the value itself")
-    for baseline in measurements.baselines:
-        largest = np.max(np.abs(baseline.states - measurements.baseline_reference.states), axis=0)
-        print(
-            f"  solve_ivp {baseline.method}: largest state difference to ours over the samples: "
-            f"P_UC {largest[kernel_hammer.S.PRESSURE]:.3g} Pa, striker velocity "
-            f"{largest[kernel_hammer.S.V_STRIKER]:.3g} m/s, body position "
-            f"{largest[kernel_hammer.S.Z_BODY] * 1e6:.3g} µm"
-        )
-    print()
-
-
-def print_targets(measurements: Measurements) -> None:
-    comparisons = measurements.comparisons()
-    ours = comparisons[0]
-    rk45 = next(row for row in comparisons if row.short_name == "RK45")
-    run_s = measurements.ours.stages_s["run"]
-    print("Targets of the issue (reported, not asserted)")
-    print(
-        f"  whole simulate call for 1 s <= {TARGET_SIMULATE_SECONDS:g} s on one core: "
-        f"median {ours.total_s:.4f} s (fastest {measurements.ours.fastest_s:.4f} s) -> "
-        f"{verdict(ours.total_s <= TARGET_SIMULATE_SECONDS)} "
-        f"(run() alone, without composition: {run_s:.4f} s -> "
-        f"{verdict(run_s <= TARGET_SIMULATE_SECONDS)})"
-    )
-    speedups = [
-        ("whole simulate call vs the solve_ivp call", rk45.integration_s / ours.total_s),
-        ("whole simulate call vs solve_ivp + sampling + _reduce", rk45.total_s / ours.total_s),
-        ("run() vs the solve_ivp call", rk45.integration_s / run_s),
-        ("integration vs integration", rk45.integration_s / ours.integration_s),
-    ]
-    print(f"  >= {TARGET_SPEEDUP_OVER_RK45:g}x faster than solve_ivp RK45 with Python RHS:")
-    for label, speedup in speedups:
-        print(f"    {label}: {speedup:.1f}x -> {verdict(speedup >= TARGET_SPEEDUP_OVER_RK45)}")
-    print(f"  metric difference to ours <= {TARGET_METRIC_DIFFERENCE_PERCENT:g} %:")
-    for row in comparisons[1:-1]:
-        value, metric = row.largest_difference()
-        print(
-            f"    {row.short_name}: {value:.3f} % ({metric}) -> "
-            f"{verdict(value <= TARGET_METRIC_DIFFERENCE_PERCENT)}"
-        )
-    converged = comparisons[-1].metrics
-    # the rows computed over the 1 s span (with --quick the SciPy rows are not)
-    against = [row for row in comparisons[:-1] if row.reference_metrics is ours.metrics]
-    parts = []
-    for row in against:
-        value, metric = max(
-            (relative_difference(row.metrics[name], converged[name]) * 100.0, name)
-            for name in compared_metric_names(converged)
-            if name in row.metrics
-        )
-        parts.append(f"{row.short_name} {value:.3f} % ({metric})")
-    print(
-        f"  for information, against the converged reference (ours at rtol "
-        f"{CONVERGED_RTOL:g}), 1 s span: " + "; ".join(parts)
-    )
-    print(f"  load average (1, 5, 15 min) at end: {load_average()}")
-
-
-# ------------------------------------------------------------------------------ main
-def main(argv: list[str] | None = None) -> None:
+def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument(
-        "--quick",
-        action="store_true",
-        help=f"SciPy baselines over {QUICK_BASELINE_SECONDS:g} s simulated "
-        "(scaled to 1 s), fewer repeats, no cold-compile measurement",
-    )
-    parser.add_argument(
-        "--repeats",
-        type=int,
-        default=None,
-        help="repeats of the simulate timings (default 7, with --quick 5)",
-    )
-    parser.add_argument(
-        "--scipy-rtol",
-        type=float,
-        default=None,
-        help="relative tolerance of the SciPy baselines (default: ours, "
-        "sim.rtol); the error norm stays matched to ours",
-    )
-    options = parser.parse_args(argv)
-    repeats = options.repeats or (5 if options.quick else 7)
-    if repeats < 5:
-        parser.error("--repeats must be at least 5")
-
-    print(
-        f"hammerstudy solver benchmark: nominal configuration, {SIMULATED_SECONDS:g} s "
-        f"simulated ({' '.join(NOMINAL_OVERRIDES)})"
-    )
-    for line in machine_information():
+    parser.add_argument("--repeats", type=int, default=7, help="warm calls of ours (7)")
+    parser.add_argument("--scipy-rtol", type=float, default=None,
+                        help="solve_ivp tolerance (default: ours, sim.rtol)")
+    args = parser.parse_args()
+    print(f"hammerstudy solver benchmark: nominal configuration, {' '.join(WINDOW)}")
+    for line in _common.machine_lines():
         print("  " + line)
-    print()
-    measurements = measure(options.quick, repeats, options.scipy_rtol)
-    print_span(measurements)
-    print_comparison(measurements)
-    print_split(measurements)
-    print_metrics(measurements)
-    print_targets(measurements)
+
+    start = time.perf_counter()
+    hs.simulate(WINDOW)
+    first_call = time.perf_counter() - start
+    ours = time_simulate(WINDOW, args.repeats)
+    problem = Problem(WINDOW)
+    result = ours["result"]
+    if not np.allclose(problem.times[:-1], result.times_s, rtol=0, atol=1e-12):
+        raise RuntimeError("the baseline's sampling grid differs from ours")
+    compiled_us, python_us = rhs_microseconds(problem, result.states)
+    rtol = args.scipy_rtol or problem.case.settings.rtol
+    scipy_runs = {m: run_scipy(problem, m, rtol) for m in ("RK45", "LSODA")}
+    hs.simulate(["sim.steady=window", "sim.duration_s=0.05", "sim.measure_s=0.02",
+                 "solver=rk4"])  # warm-up: load the RK4 integrator
+    rk4 = time_simulate([*WINDOW, "solver=rk4"], 3)
+    converged = time_simulate([*WINDOW, f"sim.rtol={CONVERGED_RTOL:g}"], 3)
+    rk4_step = problem.dt / math.ceil(problem.dt / rk4["result"].info["config"]["sim"][
+        "rk4_step_s"] - 1e-9)
+
+    print(f"\nSpan: {problem.t_end:.6f} s = {problem.total} crank revolutions from the static "
+          f"start, metrics over the last {problem.measured}; {problem.times.size - 1:,} "
+          f"samples at {1 / problem.dt:.1f} Hz; ours: regime {result.regime}")
+    print(f"Tolerances: ours rtol {problem.case.settings.rtol:g}; solve_ivp rtol {rtol:g} "
+          "with our error norm (atol = rtol * scale, relative control on P_UC and rho_UC "
+          "only), our first step and max_step; RK4 step "
+          f"{rk4_step * 1e6:.3f} µs (sim.rk4_step_s rounded to a whole number of steps per "
+          "sample)\n")
+    rows = [("ours: hs.simulate (DOPRI5, compiled)", "ours", ours["median"],
+             ours["integration"], ours["calls"], "", result.metrics, result.regime)]
+    for method, run in scipy_runs.items():
+        note = f" (incl. {run['njev']} FD Jacobians)" if run["njev"] else ""
+        rows.append((f"solve_ivp {method} (Python RHS, modes from signs)", method,
+                     run["wall"], run["integration"], run["calls"], note, run["metrics"],
+                     run["regime"]))
+    for label, short, timing in ((f"RK4 fixed {rk4_step * 1e6:.2f} µs: solver=rk4", "RK4",
+                                  rk4),
+                                 (f"ours at sim.rtol={CONVERGED_RTOL:g} (reference)",
+                                  f"ours {CONVERGED_RTOL:g}", converged)):
+        rows.append((label, short, timing["median"], timing["integration"], timing["calls"],
+                     "", timing["result"].metrics, timing["result"].regime))
+    _, _, wall0, integ0, *_ = rows[0]
+    print("Comparison (time ratios: method / ours; larger = ours faster)")
+    _common.table(
+        ["method", "wall [s]", "integration [s]", "wall ratio", "integr. ratio",
+         "RHS calls", "µs / RHS call", "max metric diff vs ours [%]"],
+        [[label, f"{wall:.4f}", f"{integ:.4f}", f"{wall / wall0:.1f}", f"{integ / integ0:.1f}",
+          f"{calls:,.0f}{note}", f"{integ / calls * 1e6:.3f}",
+          "-" if short == "ours" else "{:.3f} ({})".format(*largest(metrics, result.metrics))]
+         for label, short, wall, integ, calls, note, metrics, _ in rows])
+    print(f"  wall: ours, RK4 and the reference the whole hs.simulate call (median of "
+          f"{args.repeats}, 3, 3 warm calls); solve_ivp: solve_ivp + sampling pass + measure "
+          "from the packed arrays (no composition), one run each.\n"
+          "  integration: integrate_dopri5 / integrate_rk4 with the dense output and the RHS "
+          "at every sample; solve_ivp the call and its dense output on the grid.\n"
+          "  RHS calls: inside the integrator (solve_ivp: every call of fun, LSODA's finite-"
+          f"difference Jacobians included), not the {problem.times.size:,} sample evaluations.")
+    print(f"  one RHS call alone (mode from the signs, as solve_ivp gets it): compiled "
+          f"{compiled_us:.3f} µs, pure Python {python_us:.1f} µs "
+          f"({python_us / compiled_us:.0f}x)\n")
+
+    split, total = ours["split"], ours["median"]
+    inside = ("static initial state", "model packing", "integration",
+              "metrics (measure, exposure)")
+    parts = [(s, split.get(s, 0.0)) for s in (*STAGES_SHOWN, *inside)]
+    parts.append(("rest of simulate_case (window, labels, result)",
+                  split["simulate_case"] - sum(split.get(s, 0.0) for s in inside)))
+    parts.append(("rest of hs.simulate (override checks, cache dir)", total - sum(
+        split[s] for s in (*STAGES_SHOWN, "simulate_case"))))
+    print(f"Our hs.simulate call, split (the median of {args.repeats} calls)")
+    _common.table(["stage", "ms", "share [%]"],
+                  [[s, f"{v * 1e3:.2f}", f"{v / total * 100:.1f}"] for s, v in parts]
+                  + [["total (median call)", f"{total * 1e3:.2f}", "100.0"]])
+    c = ours["counters"]
+    print(f"  integrator: {c[Counter.ACCEPTED]:,.0f} accepted, {c[Counter.REJECTED]:,.0f} "
+          f"rejected steps, {c[Counter.EVENT_RETRIES]:,.0f} steps cut short at a switch, "
+          f"{c[Counter.SWITCH_CROSSINGS]:,.0f} mode changes")
+    print(f"  first call in this process (numba cache as found on disk): {first_call:.3f} s")
+    print("  warm calls [s]: " + ", ".join(f"{t:.4f}" for t in ours["totals"])
+          + f"; median {total:.4f}, fastest {min(ours['totals']):.4f}\n")
+
+    print("Metrics: ours, and the others' relative difference to ours [%]")
+    others = rows[1:]
+    body = []
+    for m in (*COMPARED, *COUNTS, *DIAGNOSTICS):
+        if m not in result.metrics:
+            continue
+        cells = [m, f"{result.metrics[m]:.6g}"]
+        for *_, metrics, _ in others:
+            if m in COUNTS:
+                cells.append("=" if metrics[m] == result.metrics[m] else f"{metrics[m]:g}")
+            elif m in DIAGNOSTICS:
+                cells.append(f"{metrics[m]:.4g}")
+            else:
+                cells.append(f"{difference(metrics[m], result.metrics[m]):.3f}")
+        body.append(cells)
+    body.append(["regime", result.regime, *(row[-1] for row in others)])
+    _common.table(["metric", "ours", *(row[1] for row in others)], body)
+    print("  counts: '=' when equal to ours; cycle diagnostics: the values")
+    for method, run in scipy_runs.items():
+        d = np.abs(run["states"] - result.states).max(axis=0)
+        print(f"  {method}: largest state difference to ours over the samples: P_UC "
+              f"{d[S.PRESSURE]:.3g} Pa, striker velocity {d[S.V_STRIKER]:.3g} m/s, body "
+              f"position {d[S.Z_BODY] * 1e6:.3g} µm")
+    reference = converged["result"].metrics
+    print(f"  largest difference to the reference (ours at rtol {CONVERGED_RTOL:g}): " + "; ".join(
+        "{} {:.3f} % ({})".format(row[1], *largest(row[-2], reference)) for row in rows[:-1]))
+    rk45 = scipy_runs["RK45"]
+    print("\nTargets of the solver issue, as the earlier README gave them (reported, not asserted)")
+    print(f"  whole hs.simulate call for 1 s <= {TARGET_CALL_S:g} s: median {total:.4f} s -> "
+          f"{_common.verdict(total <= TARGET_CALL_S)}")
+    for label, ratio in (("whole call vs the solve_ivp call", rk45["integration"] / total),
+                         ("integration vs integration", rk45["integration"] / integ0)):
+        print(f"  >= {TARGET_SPEEDUP:g}x faster than solve_ivp RK45, {label}: {ratio:.1f}x -> "
+              f"{_common.verdict(ratio >= TARGET_SPEEDUP)}")
+    worst = max(largest(row[-2], result.metrics)[0] for row in rows[1:-1])
+    print(f"  metric difference to ours <= {TARGET_DIFF_PERCENT:g} % (RK45, LSODA, RK4): largest "
+          f"{worst:.3f} % -> {_common.verdict(worst <= TARGET_DIFF_PERCENT)}")
+    print(f"load average (1, 5, 15 min) at end: {_common.load_average()}")
 
 
 if __name__ == "__main__":

@@ -10,25 +10,29 @@ the default configuration (2 s simulated per run, last 0.5 s measured):
    runs per second and the parallel efficiency ``T1 / (2 T2)``;
 2. the whole study on ``--jobs`` workers (default 2), through the same code path as
    ``python -m hammerstudy study=sobol`` (sampling, workers, streamed Parquet parts,
-   collect, analysis, report), against the issue's target of 15 minutes.
+   collect, analysis, report; ``study.impute=mean``, so that a few failed rows do not
+   make the analysis refuse before it is timed), against the project's target of 2.5 minutes for a
+   10 000-run study on the 2 cores (the full study's time is also scaled to 10 000
+   runs: that figure is a linear extrapolation).
 """
 
 from __future__ import annotations
 
-import argparse
-import os
-import shutil
-import time
-from pathlib import Path
+import _common
 
-os.environ.setdefault("OMP_NUM_THREADS", "1")
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+_common.pin_threads()
+
+import argparse  # noqa: E402
+import shutil  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
 
 from hammerstudy.app.compose import compose  # noqa: E402
 from hammerstudy.app.studies import run_study  # noqa: E402
 from hammerstudy.study.store import RunStore  # noqa: E402
 
 OUT = Path("outputs/bench_study")
+TARGET_S = 150.0  # a 10 000-run Sobol study on the 2 cores
 
 
 def timed_study(n: int, jobs: int, name: str, extra: list[str]) -> tuple[float, int, int]:
@@ -39,6 +43,7 @@ def timed_study(n: int, jobs: int, name: str, extra: list[str]) -> tuple[float, 
         f"study.n_jobs={jobs}",
         f"study.name={name}",
         f"study.store_dir={OUT}",
+        "study.impute=mean",  # a few failed rows must not stop the analysis being timed
         *extra,
     ]
     shutil.rmtree(OUT / name, ignore_errors=True)
@@ -56,10 +61,11 @@ def main() -> None:
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--subset", type=int, default=32, help="base samples for calibration")
     parser.add_argument(
-        "extra", nargs="*", help="further overrides, e.g. sim.initial_state=continuation"
+        "extra", nargs="*", help="further overrides, e.g. 'sim.starts=[continuation]'"
     )
     args = parser.parse_args()
-    print(f"cpus: {os.cpu_count()}")
+    for line in _common.machine_lines():
+        print(line)
     # warm-up: compile/load the numba cache in the parent and start the workers
     timed_study(4, 2, "warmup", args.extra)
     t1, rows1, _ = timed_study(args.subset, 1, "calibrate-1", args.extra)
@@ -70,13 +76,15 @@ def main() -> None:
         f"parallel efficiency T1/(2 T2) = {t1 / (2 * t2):.2f}"
     )
     wall, rows, failed = timed_study(args.n, args.jobs, f"sobol-n{args.n}", args.extra)
+    scaled = wall * 10000 / rows
     print(
         f"full study: {rows} runs ({failed} failed) on {args.jobs} workers in {wall:.0f} s "
-        f"= {wall / 60:.1f} min ({rows / wall:.1f} runs/s); target <= 15 min for 10 000 runs: "
-        f"{'met' if wall * 10000 / rows <= 900 else 'NOT met'} "
-        f"(scaled to 10 000 runs: {wall * 10000 / rows / 60:.1f} min)"
+        f"= {wall / 60:.1f} min ({rows / wall:.1f} runs/s, measured); scaled linearly to "
+        f"10 000 runs: {scaled / 60:.1f} min; target <= {TARGET_S / 60:g} min for 10 000 runs: "
+        f"{_common.verdict(scaled <= TARGET_S)}"
     )
     print(f"report: {OUT / f'sobol-n{args.n}' / 'report.md'}")
+    print(f"load average (1, 5, 15 min) at end: {_common.load_average()}")
 
 
 if __name__ == "__main__":

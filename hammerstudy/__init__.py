@@ -26,6 +26,7 @@ from ._version import __version__
 #: public name -> (module, attribute)
 _PUBLIC = {
     "simulate": ("hammerstudy.app.build", "simulate"),
+    "periodic_orbit": ("hammerstudy.app.build", "periodic_orbit"),
     "hand_arm_model": ("hammerstudy.app.build", "hand_arm_model"),
     "default_case": ("hammerstudy.app.build", "default_case"),
     "simulate_case": ("hammerstudy.sim.run", "simulate_case"),
@@ -49,6 +50,7 @@ _MODULES = ("results",)
 __all__ = [
     "__version__",
     "simulate",
+    "periodic_orbit",
     "hand_arm_model",
     "default_case",
     "simulate_case",
@@ -71,7 +73,7 @@ __all__ = [
 
 if TYPE_CHECKING:  # pragma: no cover - what the lazy names are, for type checkers
     from . import results
-    from .app.build import default_case, hand_arm_model, simulate
+    from .app.build import default_case, hand_arm_model, periodic_orbit, simulate
     from .metrics import weighted_rms, wh_weighting
     from .metrics.exposure import ExposureSettings
     from .models.contact import identify_contact

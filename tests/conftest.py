@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import pytest
 
-#: A small design study: two factors around the nominal tool, 0.5 s runs.
+#: A small design study: two factors around the nominal tool, fixed 0.5 s windows.
 SHORT_DESIGN = (
     "description: two factors, short runs\n"
     "outputs: [handle_acc_hw_rms_m_s2, cutting_force_peak_n]\n"
-    "overrides: [sim.duration_s=0.5, sim.measure_s=0.2]\n"
+    "overrides: [sim.steady=window, sim.duration_s=0.5, sim.measure_s=0.2]\n"
     "factors:\n"
     "  tool.orifice_diameter_m: {relative: [0.9, 1.1]}\n"
     "  tool.mass_striker_kg: [0.19, 0.21]\n"

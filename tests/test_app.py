@@ -122,6 +122,7 @@ def test_sobol_study_end_to_end(small_design, tmp_path):
     assert "tool.orifice_diameter_m" in text and "handle_acc_hw_rms_m_s2" in text
 
 
+@pytest.mark.slow
 def test_study_results_do_not_depend_on_n_jobs_and_repeat(small_design, tmp_path):
     metrics = ["handle_acc_hw_rms_m_s2", "cutting_force_peak_n", "p_uc_max_pa"]
     two = _sobol(small_design, tmp_path / "a", "study.n_jobs=2")[metrics].to_numpy()

@@ -1,12 +1,14 @@
 """The bad-input corpus: every wrong value at the command line (and in the run store)
-ends with ONE line on stderr that names the field (or file) and what is allowed, and an
-exit code != 0 — no traceback, no multi-line Hydra dump. ``--debug`` shows the full
-traceback.
+ends with ONE line on stderr that names the field (or file) and what is allowed, and
+exit code 2 — no traceback, no multi-line Hydra dump — before any run starts, leaving
+no result behind. ``--debug`` shows the full traceback.
 
-Each case is a subprocess (``python -m hammerstudy ...`` or
-``python -m hammerstudy.app.collect DIR``); the cases selected for a session run
-concurrently in one pool (a fixture), and each case is then checked by its own
-parametrized test, so a failure names the case.
+Each case is the command line of ``python -m hammerstudy ...`` (or of
+``hammerstudy.app.collect`` / ``hammerstudy.app.reports``). A representative set
+(:data:`SUBPROCESS_CASES`) runs as real subprocesses, concurrently; the others call the
+same ``main`` in this process with ``sys.argv`` and stderr captured (no interpreter
+start-up per case). Each case is then checked by its own parametrized test, so a
+failure names the case.
 """
 
 from __future__ import annotations
@@ -42,6 +44,29 @@ def _run(module: str, args: list[str]) -> subprocess.CompletedProcess:
     )
 
 
+def _run_in_process(module: str, args: list[str]) -> subprocess.CompletedProcess:
+    """``python -m module args`` as a call of the module's ``main`` in this process."""
+    import contextlib
+    import importlib
+    import io
+
+    entry = importlib.import_module({"hammerstudy": "hammerstudy.app.main"}.get(module, module))
+    stdout, stderr = io.StringIO(), io.StringIO()
+    saved = sys.argv
+    sys.argv = [module, *args]
+    code = 0
+    try:
+        with contextlib.redirect_stdout(stdout), contextlib.redirect_stderr(stderr):
+            returned = entry.main() if module == "hammerstudy" else entry.main(args)
+            code = int(returned or 0)
+    except SystemExit as exit_:
+        code = exit_.code if isinstance(exit_.code, int) else 1
+    finally:
+        sys.argv = saved
+    return subprocess.CompletedProcess([module, *args], code, stdout.getvalue(),
+                                       stderr.getvalue())
+
+
 @dataclass(frozen=True)
 class Case:
     """One bad input: ``args`` (``{tmp}`` is the session's scratch directory), the field
@@ -64,6 +89,7 @@ def C(id_, args, field, *allowed, module="hammerstudy", run=True):  # noqa: N802
 
 STUDY = "study.store_dir={tmp}/studies study.n_jobs=1 study.progress=false"
 COLLECT = "hammerstudy.app.collect"
+REPORTS = "hammerstudy.app.reports"
 
 # fmt: off
 CORPUS = [
@@ -129,6 +155,19 @@ CORPUS = [
       "not in struct"),
     C("key-new-top-level", "+foo.bar=1", "foo", "not a key", "unknown", "no key",
       "not in struct", "tool, hav"),
+    C("key-plus-typo", "+tool.sped_bpm=1900", "tool.sped_bpm", "speed_bpm"),
+    C("key-plus-typo-hav", "+hav.finger_mas_kg=0.1", "hav.finger_mas_kg", "finger_mass_kg"),
+    C("key-delete", "~tool.speed_bpm", "tool.speed_bpm", "cannot be deleted"),
+    C("sim-starts-not-a-list", "sim.starts=static", "sim.starts", "list"),
+    C("sim-starts-empty", "sim.starts=[]", "sim.starts", "non-empty"),
+    C("sim-starts-twice", "sim.starts=[static,static]", "sim.starts", "twice"),
+    C("sim-max-period-zero", "sim.max_period_revs=0", "sim.max_period_revs", ">= 1"),
+    C("sim-orbit-tolerance-zero", "sim.orbit_tolerance=0", "sim.orbit_tolerance", ">= 1e-12"),
+    C("sim-steady-unknown", "sim.steady=forever", "sim.steady", "orbit"),
+    C("exposure-hours-too-many", "exposure.daily_hours=30", "exposure.daily_hours", "<= 24 h"),
+    C("exposure-hours-zero", "exposure.daily_hours=0", "exposure.daily_hours", "> 0 h"),
+    C("run-dir-unwritable", "hydra.run.dir=/proc/hammerstudy/run", "hydra.run.dir",
+      "cannot write", run=False),
     C("override-without-value", "tool.speed_bpm", "tool.speed_bpm", "="),
     # ---------------------------------------------------------------------- studies
     C("sobol-n-not-power-of-two", f"study=sobol study.n=100 {STUDY}", "study.n",
@@ -158,6 +197,8 @@ CORPUS = [
     C("study-factor-bound-not-number",
       f"study=grid study.design={{tmp}}/bound_not_number.yaml {STUDY}",
       "tool.speed_bpm", "number"),
+    C("handle-heavier-than-body", "tool.handle_mass_kg=9", "tool.handle_mass_kg",
+      "below tool.mass_body_kg"),
     C("study-design-unknown", f"study=sobol study.design=no_such_study {STUDY}",
       "study.design", "design_sensitivity"),
     C("study-impute-unknown", f"study=sobol study.impute=zero {STUDY}", "study.impute",
@@ -166,6 +207,74 @@ CORPUS = [
       ">= 2"),
     C("study-morris-trajectories-one", f"study=morris study.trajectories=1 {STUDY}",
       "study.trajectories", ">= 2"),
+    C("study-name-outside-store", f"study=sobol study.name=../elsewhere {STUDY}",
+      "study.name", "plain directory name"),
+    C("study-grid-too-large", f"study=grid study.levels=64 study.design=design_sensitivity "
+      f"{STUDY}", "study.levels", "at most"),
+    C("study-store-unwritable", "study=sobol study.store_dir=/proc/hammerstudy study.n=4 "
+      "study.n_jobs=1 study.progress=false", "study.store_dir", "cannot write"),
+    C("study-factor-not-numeric",
+      f"study=grid study.design={{tmp}}/factor_not_numeric.yaml {STUDY}",
+      "sim.method", "numeric"),
+    C("study-factor-bound-out-of-range",
+      f"study=grid study.design={{tmp}}/bound_out_of_range.yaml {STUDY}",
+      "tool.mass_striker_kg", "> 0 kg"),
+    C("study-duplicated-key", f"study=grid study.design={{tmp}}/duplicated_key.yaml {STUDY}",
+      "duplicated_key.yaml", "duplicated key"),
+    C("study-override-not-key-value",
+      f"study=grid study.design={{tmp}}/override_not_pair.yaml {STUDY}",
+      "overrides[0]", "key=value"),
+    C("study-override-unknown-key",
+      f"study=grid study.design={{tmp}}/override_unknown_key.yaml {STUDY}",
+      "tool.nope_key", "unknown"),
+    C("study-override-out-of-range",
+      f"study=grid study.design={{tmp}}/override_out_of_range.yaml {STUDY}",
+      "tool.mass_body_kg", "> 0 kg"),
+    C("study-outputs-not-a-list",
+      f"study=grid study.design={{tmp}}/outputs_not_list.yaml {STUDY}",
+      "outputs", "list"),
+    # ------------------------------------------------------------- optimize / calibrate
+    C("optimize-no-objectives", f"study=optimize study.design={{tmp}}/opt_no_objectives.yaml "
+      f"{STUDY}", "objectives", "at least one"),
+    C("optimize-unknown-metric", f"study=optimize study.design={{tmp}}/opt_unknown_metric.yaml "
+      f"{STUDY}", "objectives[0].metric", "blow_energy_j"),
+    C("optimize-bad-direction", f"study=optimize study.design={{tmp}}/opt_bad_direction.yaml "
+      f"{STUDY}", "objectives[0].direction", "'minimize' or 'maximize'"),
+    C("optimize-zero-budget", f"study=optimize study.design={{tmp}}/opt_zero_budget.yaml "
+      f"{STUDY}", "search.trials", ">= 1"),
+    C("optimize-constraint-unknown-metric",
+      f"study=optimize study.design={{tmp}}/opt_constraint_unknown.yaml {STUDY}",
+      "nope_metric", "available"),
+    C("optimize-sampler-unknown", f"study=optimize study.design={{tmp}}/opt_bad_sampler.yaml "
+      f"{STUDY}", "search.sampler", "nsga2"),
+    C("optimize-storage-unopenable", "study=optimize study.design={tmp}/opt_ok.yaml "
+      "study.optuna_storage=sqlite:////proc/no/such/optuna.db " + STUDY,
+      "study.optuna_storage", "cannot be opened"),
+    C("calibrate-unknown-column", f"study=calibrate study.design={{tmp}}/cal_unknown_column.yaml"
+      f" {STUDY}", "unknown_column.csv", "columns are"),
+    C("calibrate-unknown-metric", f"study=calibrate study.design={{tmp}}/cal_unknown_metric.yaml"
+      f" {STUDY}", "unknown_metric.csv:2", "available metrics"),
+    C("calibrate-unknown-key", f"study=calibrate study.design={{tmp}}/cal_unknown_key.yaml"
+      f" {STUDY}", "tool.nope_key", "unknown"),
+    C("calibrate-value-not-number", f"study=calibrate study.design={{tmp}}/cal_value_text.yaml"
+      f" {STUDY}", "value_text.csv:2", "not a number"),
+    C("calibrate-weight-zero", f"study=calibrate study.design={{tmp}}/cal_weight_zero.yaml"
+      f" {STUDY}", "weight_zero.csv:2", "> 0"),
+    C("calibrate-targets-missing", f"study=calibrate study.design={{tmp}}/cal_no_file.yaml"
+      f" {STUDY}", "no_such_targets.csv", "file"),
+    # ---------------------------------------------------------------- continuation
+    C("continuation-one-point", "continuation tool.speed_bpm=1300:2600:1", "tool.speed_bpm",
+      "at least 2", module=REPORTS, run=False),
+    C("continuation-not-numeric", "continuation sim.method=1:2:3", "sim.method", "numeric",
+      module=REPORTS, run=False),
+    C("continuation-unknown-key", "continuation tool.sped_bpm=1:2:3", "tool.sped_bpm",
+      "speed_bpm", module=REPORTS, run=False),
+    C("continuation-out-of-range", "continuation tool.speed_bpm=900:2600:4",
+      "tool.speed_bpm", "1300-2600", module=REPORTS, run=False),
+    C("continuation-not-a-range", "continuation tool.speed_bpm=fast", "tool.speed_bpm",
+      "LOW:HIGH:POINTS", module=REPORTS, run=False),
+    C("continuation-unknown-metric", "continuation tool.speed_bpm=1300:1400:2 --metrics nope",
+      "nope", "handle_acc_hw_rms_m_s2", module=REPORTS, run=False),
     # ------------------------------------------------------------------ run store
     C("collect-corrupt-results", "{tmp}/store_corrupt_results", "results.parquet",
       "parquet", module=COLLECT, run=False),
@@ -181,14 +290,27 @@ CORPUS = [
       "hammerstudy", module=COLLECT, run=False),
     C("collect-not-a-directory", "{tmp}/no_such_dir", "no_such_dir", "directory",
       module=COLLECT, run=False),
+    C("collect-part-missing-core-column", "{tmp}/store_missing_column",
+      "part-nostatus.parquet", "core column 'status'", module=COLLECT, run=False),
+    C("collect-part-wrong-core-type", "{tmp}/store_wrong_type", "part-badtype.parquet",
+      "sample_index", module=COLLECT, run=False),
 ]
 # fmt: on
 
 IDS = [case.id for case in CORPUS]
 assert len(set(IDS)) == len(IDS), "duplicate case ids"
 
+#: Cases run as real subprocesses (one of each kind of check), the rest in process
+SUBPROCESS_CASES = {
+    "type-speed-str", "key-plus-typo", "study-duplicated-key", "collect-corrupt-part",
+    "continuation-one-point", "run-dir-unwritable",
+}
+assert SUBPROCESS_CASES <= set(IDS)
+
 
 # ------------------------------------------------------------------------ scratch data
+
+_SEARCH_FACTORS = "factors:\n  tool.orifice_diameter_m: {relative: [0.9, 1.1]}\n"
 
 STUDY_FILES = {
     "low_above_high.yaml": "outputs: [handle_acc_hw_rms_m_s2]\n"
@@ -206,12 +328,63 @@ STUDY_FILES = {
     "invalid_yaml.yaml": "outputs: [handle_acc_hw_rms_m_s2\nfactors:\n  - : : [\n",
     "bound_not_number.yaml": "outputs: [handle_acc_hw_rms_m_s2]\n"
     "factors:\n  tool.speed_bpm: [low, 2600.0]\n",
+    "factor_not_numeric.yaml": "outputs: [handle_acc_hw_rms_m_s2]\n"
+    "factors:\n  sim.method: [1.0, 2.0]\n",
+    "bound_out_of_range.yaml": "outputs: [handle_acc_hw_rms_m_s2]\n"
+    "factors:\n  tool.mass_striker_kg: [-0.1, 0.2]\n",
+    "duplicated_key.yaml": "outputs: [handle_acc_hw_rms_m_s2]\n"
+    "factors:\n  tool.speed_bpm: [1300.0, 2600.0]\n  tool.speed_bpm: [1400.0, 2000.0]\n",
+    "override_not_pair.yaml": "outputs: [handle_acc_hw_rms_m_s2]\noverrides: [fast]\n"
+    "factors:\n  tool.speed_bpm: [1300.0, 2600.0]\n",
+    "override_unknown_key.yaml": "outputs: [handle_acc_hw_rms_m_s2]\n"
+    "overrides: [tool.nope_key=1]\nfactors:\n  tool.speed_bpm: [1300.0, 2600.0]\n",
+    "override_out_of_range.yaml": "outputs: [handle_acc_hw_rms_m_s2]\n"
+    "overrides: [tool.mass_body_kg=-4]\nfactors:\n  tool.speed_bpm: [1300.0, 2600.0]\n",
+    "outputs_not_list.yaml": "outputs: handle_acc_hw_rms_m_s2\n"
+    "factors:\n  tool.speed_bpm: [1300.0, 2600.0]\n",
+    **{f"opt_{name}.yaml": _SEARCH_FACTORS + text for name, text in {
+        "no_objectives": "",
+        "unknown_metric": "objectives: [{metric: nope_metric, direction: minimize}]\n",
+        "bad_direction": "objectives: [{metric: blow_energy_j, direction: biggest}]\n",
+        "zero_budget": "objectives: [{metric: blow_energy_j, direction: maximize}]\n"
+        "search: {trials: 0}\n",
+        "constraint_unknown": "objectives: [{metric: blow_energy_j, direction: maximize}]\n"
+        "constraints: ['nope_metric >= 1']\n",
+        "bad_sampler": "objectives: [{metric: blow_energy_j, direction: maximize}]\n"
+        "search: {sampler: gradient}\n",
+        "ok": "objectives: [{metric: blow_energy_j, direction: maximize}]\n",
+    }.items()},
+    **{f"cal_{name}.yaml": _SEARCH_FACTORS + f"targets: {target}\n" for name, target in {
+        "unknown_column": "unknown_column.csv", "unknown_metric": "unknown_metric.csv",
+        "unknown_key": "unknown_key.csv", "value_text": "value_text.csv",
+        "weight_zero": "weight_zero.csv", "no_file": "no_such_targets.csv",
+    }.items()},
+    **{name: "group,case,overrides,metric,value,weight,reference\n" + row for name, row in {
+        "unknown_column.csv": "",
+        "unknown_metric.csv": "a,nominal,,nope_metric,1.0,1,\n",
+        "unknown_key.csv": "a,nominal,tool.nope_key=1,blow_energy_j,3.5,1,\n",
+        "value_text.csv": "a,nominal,,blow_energy_j,big,1,\n",
+        "weight_zero.csv": "a,nominal,,blow_energy_j,3.5,0,\n",
+    }.items()},
 }
+STUDY_FILES["unknown_column.csv"] = "group,case,overrides,metric,value,colour\n"
 
 
 def _foreign_parquet(path: Path) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     pd.DataFrame({"a": [1.0, 2.0], "b": ["x", "y"]}).to_parquet(path)
+
+
+def _marked_parquet(path: Path, columns: dict) -> None:
+    """A Parquet file with the hammerstudy store marker but the wrong columns."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    from hammerstudy.study.store import provenance_metadata
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    table = pa.table(columns).replace_schema_metadata(provenance_metadata())
+    pq.write_table(table, path)
 
 
 def _random_bytes(path: Path, head: bytes = b"", tail: bytes = b"", n: int = 4096) -> None:
@@ -234,6 +407,11 @@ def make_scratch(tmp: Path) -> None:
     (tmp / "store_empty_part" / "parts" / "part-empty.parquet").write_bytes(b"")
     _foreign_parquet(tmp / "store_foreign_part" / "parts" / "part-foreign.parquet")
     _foreign_parquet(tmp / "store_foreign_results" / "results.parquet")
+    _marked_parquet(tmp / "store_missing_column" / "parts" / "part-nostatus.parquet",
+                    {"run_id": ["a"], "study_id": ["s"], "sample_index": [0]})
+    _marked_parquet(tmp / "store_wrong_type" / "parts" / "part-badtype.parquet",
+                    {"run_id": ["a"], "study_id": ["s"], "sample_index": ["zero"],
+                     "status": ["ok"]})
 
 
 def _argv(case: Case, tmp: Path) -> list[str]:
@@ -263,14 +441,18 @@ def corpus_results(request, scratch) -> dict[str, subprocess.CompletedProcess]:
     cases = [c for c in CORPUS if c.id in wanted]
     workers = max(2, min(8, os.cpu_count() or 2))
     with ThreadPoolExecutor(max_workers=workers) as pool:
-        futures = {c.id: pool.submit(_run, c.module, _argv(c, scratch)) for c in cases}
-        return {cid: future.result() for cid, future in futures.items()}
+        futures = {c.id: pool.submit(_run, c.module, _argv(c, scratch)) for c in cases
+                   if c.id in SUBPROCESS_CASES}
+        results = {c.id: _run_in_process(c.module, _argv(c, scratch)) for c in cases
+                   if c.id not in SUBPROCESS_CASES}
+        results.update({cid: future.result() for cid, future in futures.items()})
+    return results
 
 
 def _check_one_line(done: subprocess.CompletedProcess, field: str, allowed: tuple[str, ...]):
     err = done.stderr.strip()
     detail = f"exit code {done.returncode}, stderr:\n{done.stderr}"
-    assert done.returncode != 0, detail
+    assert done.returncode == 2, detail
     assert "Traceback" not in err, detail
     assert len(err.splitlines()) == 1, f"not one line: {detail}"
     assert field in err, f"field {field!r} not named: {detail}"
@@ -284,8 +466,15 @@ def test_bad_input_is_one_line_naming_the_field(case, corpus_results):
     _check_one_line(corpus_results[case.id], case.field, case.allowed)
 
 
-def test_corpus_is_large_enough():
-    assert len(CORPUS) >= 30
+def test_bad_input_leaves_no_result_behind(corpus_results, scratch):
+    """No case may leave a Parquet part or a collected store a later collect would
+    take as a result, nor a metrics.json."""
+    assert corpus_results  # the corpus ran
+    leftovers = [p for p in scratch.rglob("*") if p.suffix == ".parquet"
+                 and not p.parent.name.startswith("store_")
+                 and not p.parent.parent.name.startswith("store_")]
+    leftovers += list(scratch.rglob("metrics.json"))
+    assert leftovers == []
 
 
 @pytest.mark.parametrize("speed", ["1000", "3000"])

@@ -1,6 +1,6 @@
 """Tests of hammerstudy.models.contact: Wang (2014) §3.5, §3.7 (Tables 3.3–3.5).
 
-Thesis values are copied below (CI has no /work/shared); when the packaged copy
+Thesis values are copied below as the thesis prints them; when the packaged copy
 ``hammerstudy/data/thesis_tables.csv`` exists, a test checks the copies against it.
 """
 
@@ -11,7 +11,7 @@ import math
 from pathlib import Path
 
 import pytest
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 import hammerstudy
@@ -176,8 +176,7 @@ def test_response_then_identify_round_trip(stiffness, damping, m_a_kg, m_b_kg):
     """contact_response → identify_contact returns (K, C) to 1e-9 relative."""
     tau_s, restitution = contact_response(stiffness, damping, m_a_kg, m_b_kg)
     # C ∝ ln ε loses eps/(1 − ε) relative precision as ε → 1: keep 1 − ε > 1e-5
-    if not 1e-300 < restitution < 1.0 - 1e-5:
-        return
+    assume(1e-300 < restitution < 1.0 - 1e-5)
     stiffness_back, damping_back = identify_contact(tau_s, restitution, m_a_kg, m_b_kg)
     assert stiffness_back == pytest.approx(stiffness, rel=1e-9)
     assert damping_back == pytest.approx(damping, rel=1e-9)

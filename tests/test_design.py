@@ -22,7 +22,7 @@ from hammerstudy.study.design import (
     row_overrides,
     sobol_design,
 )
-from hammerstudy.study.runner import _Progress, run_design
+from hammerstudy.study.runner import Progress, run_design
 from hammerstudy.study.sensitivity import (
     ISHIGAMI_ANALYTIC,
     analyze_morris,
@@ -241,7 +241,7 @@ def test_workers_limit_blas_threads(n_jobs):
 
 def test_progress_line_has_rate_and_eta():
     stream = io.StringIO()
-    bar = _Progress(100, True, "sobol", stream=stream)
+    bar = Progress(100, True, "sobol", stream=stream)
     bar.update(100, failed=2)
     bar.close()
     out = stream.getvalue()

@@ -160,6 +160,7 @@ def test_dask_address_needs_dask_backend():
         run_design([{}], _worker_env, progress=False, dask_address="tcp://127.0.0.1:8786")
 
 
+@pytest.mark.slow
 def test_model_design_on_dask_matches_loky():
     _distributed()
     from hammerstudy.app.build import default_case
@@ -207,6 +208,7 @@ def _sweep(sweep_dir: Path, *launcher: str) -> pd.DataFrame:
     return frame.sort_values("cfg.tool.speed_bpm").reset_index(drop=True)
 
 
+@pytest.mark.slow
 def test_submitit_local_sweep_matches_basic_launcher(tmp_path):
     pytest.importorskip("hydra_plugins.hydra_submitit_launcher", reason="needs the 'slurm' extra")
     from hammerstudy.sim.catalogue import METRICS as KNOWN_METRICS

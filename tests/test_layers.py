@@ -37,6 +37,13 @@ RUNTIME = {
     "hammerstudy.report.chapter4": ("hydra", "omegaconf"),
     "hammerstudy.report.rerun_log": ("hydra", "omegaconf"),
     "hammerstudy.report.hand_arm": ("hydra", "omegaconf"),
+    "hammerstudy.report.runs": ("hydra", "omegaconf"),
+    "hammerstudy.report.search": ("hydra", "omegaconf"),
+    "hammerstudy.report.calibrate": ("hydra", "omegaconf"),
+    "hammerstudy.report.continuation": ("hydra", "omegaconf"),
+    "hammerstudy.sim.continuation": ("hydra", "omegaconf", "pandas"),
+    "hammerstudy.study.search": ("hydra", "omegaconf"),
+    "hammerstudy.study.calibrate": ("hydra", "omegaconf"),
     "hammerstudy": ("hydra", "omegaconf", "pandas", "numba", "scipy"),
 }
 
@@ -48,12 +55,42 @@ def test_import_linter_contracts_are_kept():
     assert "0 broken" in done.stdout
 
 
+#: One interpreter that forks a fresh child per module: each child imports one module
+#: and reports what of its forbidden list got imported (an interpreter start per module
+#: would cost about a second each).
+_PROBE = """
+import json, os, sys
+cases = json.loads(sys.argv[1])
+children = {}
+for module, forbidden in cases.items():  # all at once: the imports run on every core
+    read, write = os.pipe()
+    pid = os.fork()
+    if pid == 0:
+        os.close(read)
+        __import__(module)
+        os.write(write, json.dumps([m for m in forbidden if m in sys.modules]).encode())
+        os._exit(0)
+    os.close(write)
+    children[module] = (pid, read)
+out = {}
+for module, (pid, read) in children.items():
+    with os.fdopen(read) as stream:
+        text = stream.read()
+    os.waitpid(pid, 0)
+    out[module] = json.loads(text) if text else ["<import failed>"]
+print(json.dumps(out))
+"""
+
+
+@pytest.fixture(scope="module")
+def imported_at_run_time() -> dict[str, list[str]]:
+    import json
+
+    done = subprocess.run([sys.executable, "-c", _PROBE, json.dumps(RUNTIME)],
+                          capture_output=True, text=True, timeout=300, check=True)
+    return json.loads(done.stdout)
+
+
 @pytest.mark.parametrize(("module", "forbidden"), RUNTIME.items(), ids=list(RUNTIME))
-def test_layer_imports_nothing_above_it_at_run_time(module, forbidden):
-    code = (
-        f"import sys, {module}\n"
-        f"print(' '.join(m for m in {forbidden!r} if m in sys.modules))"
-    )
-    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                          timeout=120, check=True)
-    assert done.stdout.strip() == "", f"{module} imports {done.stdout.strip()}"
+def test_layer_imports_nothing_above_it_at_run_time(module, forbidden, imported_at_run_time):
+    assert imported_at_run_time[module] == [], f"{module} imports {imported_at_run_time[module]}"

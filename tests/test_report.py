@@ -88,7 +88,9 @@ def test_sobol_report_markdown(sobol_report_dir, ishigami_study):
     # images linked relatively
     for png in ("sobol_y.png", "s2_y.png", "convergence_y.png", "sobol_y_shifted.png"):
         assert f"]({png})" in text
-    assert "convergence: ST changed by at most" in text
+    # the honest verdict: CI half-widths ~0.17 at N = 256 call for N ~ 256 (0.17/0.1)^2
+    assert "not converged: raise study.n to about 1024" in text
+    assert "ST changed by at most" not in text
     assert "second order: pairs with S2 CI above 0: `x1` × `x3`" in text
 
 
@@ -109,7 +111,9 @@ def test_sobol_csv(sobol_report_dir, ishigami_study):
     out, _ = sobol_report_dir
     results = ishigami_study[3]
     df = pd.read_csv(out / "sobol_indices.csv", keep_default_na=False)
-    assert list(df.columns) == ["metric", "factor", "S1", "S1_conf", "ST", "ST_conf", "flags"]
+    assert list(df.columns) == [
+        "metric", "factor", "S1", "S1_conf", "ST", "ST_conf", "flags", "factor_label"
+    ]
     assert len(df) == 6
     assert set(zip(df.metric, df.factor, strict=True)) == {
         (m, f) for m in ("y", "y_shifted") for f in ("x1", "x2", "x3")
@@ -142,7 +146,7 @@ def test_negative_shown_as_zero_with_footnote(ishigami_study, tmp_path):
         factors=factors,
     ).read_text()
     assert "0.000†" in text
-    assert "-0.012" in text and "raw estimate was negative" in text
+    assert "-0.012" in text and "raw estimate outside [0, 1]" in text
     assert "S1_negative" in pd.read_csv(tmp_path / "sobol_indices.csv")["flags"].iloc[-1]
 
 

@@ -10,6 +10,7 @@ OmegaConf.
 from __future__ import annotations
 
 import dataclasses
+import difflib
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -20,7 +21,7 @@ from omegaconf import DictConfig, OmegaConf
 from ..metrics.exposure import ExposureSettings
 from ..models.hammer import ToolParameters, WorkpieceParameters
 from ..models.hand_arm import HAND_ARM_KINDS, GloveParameters, HandArmModel
-from ..sim.case import Case
+from ..sim.case import Case, with_handle_of
 from ..sim.run import SimulationResult, set_cache_dir, simulate_case
 from ..sim.settings import SimulationSettings
 from ..study.settings import StudySettings
@@ -48,7 +49,16 @@ CHOICE_GROUPS = ("tool", "hav", "glove", "workpiece", "solver", "study")
 
 
 def _build(prefix: str, cls: type, schema_object: Any):
-    """``cls(**values)`` of a composed group; errors name the field with its group."""
+    """``cls(**values)`` of a composed group; errors name the field with its group.
+
+    A key added with Hydra's ``+`` that the group does not declare is an error too
+    (OmegaConf keeps it as an extra attribute, which would otherwise be dropped)."""
+    known = {f.name for f in dataclasses.fields(schema_object)}
+    extra = sorted(set(vars(schema_object)) - known)
+    if extra:
+        close = difflib.get_close_matches(extra[0], sorted(known), n=1)
+        hint = f"; did you mean {prefix}.{close[0]}?" if close else ""
+        raise ValueError(f"unknown configuration key '{prefix}.{extra[0]}'{hint}")
     values = plain_values(schema_object)
     if "kind" in {f.name for f in dataclasses.fields(cls)}:
         values["kind"] = schema_object.kind
@@ -122,7 +132,7 @@ def build_case(
                                     else compose([]))
     nominal = dataclasses.replace(
         case,
-        tool=_build("tool", ToolParameters, reference.tool),
+        tool=with_handle_of(_build("tool", ToolParameters, reference.tool), case.tool),
         workpiece=_build("workpiece", WorkpieceParameters, reference.workpiece),
         reference=None,
     )
@@ -244,6 +254,18 @@ def simulate(overrides: Sequence[str] | Mapping[str, Any] = ()) -> SimulationRes
     case, _ = case_from_overrides(overrides)
     set_cache_dir(CACHE_DIR)
     return simulate_case(case)
+
+
+def periodic_orbit(overrides: Sequence[str] | Mapping[str, Any] = ()) -> SimulationResult:
+    """The periodic steady state of the configuration with ``overrides`` (as
+    :func:`simulate`, which does the same by default), whatever ``sim.steady`` the
+    overrides set: ``.period_revs``, ``.residual``, ``.floquet_multipliers``,
+    ``.stable``, ``.orbit``, ``.regime``, ``.metrics`` and ``.series`` (one period)."""
+    if isinstance(overrides, Mapping):
+        return simulate({**overrides, "sim.steady": "orbit"})
+    if isinstance(overrides, str | bytes) or not isinstance(overrides, Sequence):
+        return simulate(overrides)  # simulate's own one-line TypeError
+    return simulate([*overrides, "sim.steady=orbit"])
 
 
 def hand_arm_model(

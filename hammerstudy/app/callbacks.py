@@ -28,29 +28,34 @@ def collect_sweep(sweep_dir: Path, swept: list[str] | None = None) -> Path:
     return path
 
 
+#: The metrics a sweep report plots, when the runs have them.
+SWEEP_METRICS = (
+    "handle_acc_hw_rms_m_s2",
+    "handle_acc_rms_m_s2",
+    "cutting_force_peak_n",
+    "bit_acc_rms_m_s2",
+    "p_uc_max_pa",
+    "blow_energy_j",
+    "impact_power_w",
+)
+
+
 def _sweep_report(sweep_dir: Path, frame, swept: list[str]) -> None:
     from ..report.grid import write_grid_report
 
     groups = [f"group.{k}" for k in swept if f"group.{k}" in frame.columns]
     factors = [f"cfg.{k}" for k in swept if f"cfg.{k}" in frame.columns]
-    metrics = [
-        m
-        for m in (
-            "handle_acc_hw_rms_m_s2",
-            "handle_acc_rms_m_s2",
-            "cutting_force_peak_n",
-            "bit_acc_rms_m_s2",
-            "p_uc_max_pa",
-        )
-        if m in frame.columns
-    ]
+    metrics = [m for m in SWEEP_METRICS if m in frame.columns]
+    if not factors and groups:
+        # only options swept (hav=a,b,c): the first option group is the axis
+        factors, groups = groups[:1], groups[1:]
     if factors and metrics:
         write_grid_report(
             sweep_dir,
             frame,
             factors=factors,
             metrics=metrics,
-            variant=groups[0] if groups else None,
+            variant=groups or None,
             title=f"Sweep {sweep_dir.name}",
         )
 

@@ -60,7 +60,13 @@ def one_line(error: BaseException) -> str:
         match = re.search(r"Value '(.*)' is not a valid bool", first)
         if match:
             return f"{full_key} = {match.group(1)!r} is not allowed: must be true or false"
+        if "is not a ListConfig, list or tuple" in first:
+            return (f"{full_key} is not allowed as a single value: it is a list, e.g. "
+                    f"{full_key}=[a,b]")
         return f"{full_key}: {first}"
+    if "does not support deletion" in first:
+        return ("a configuration key cannot be deleted (~key): every parameter needs a "
+                "value; set it with key=VALUE instead")
     if "Could not find" in first:  # Hydra: unknown group option
         return first.replace("In 'config': ", "")
     return first
@@ -88,7 +94,11 @@ def precheck(overrides: Sequence[str]) -> None:
 
     user = [o for o in overrides if not o.lstrip("+~").startswith(("hydra.", "hydra/"))]
     for item in user:
-        if "=" not in item and not item.startswith("~"):
+        if item.startswith("~"):
+            raise ValueError(f"{item[1:].partition('=')[0]}: a configuration key cannot be "
+                             f"deleted ({item}): every parameter needs a value; set it "
+                             "with key=VALUE instead")
+        if "=" not in item:
             raise ValueError(f"override {item!r} has no value: write key=value "
                              "(e.g. tool.speed_bpm=2600)")
     plain, sweeps = split_sweeps(user)
@@ -97,7 +107,7 @@ def precheck(overrides: Sequence[str]) -> None:
         check_group_choices(variant)
         cfg = compose_checked(variant)
         build_case(cfg, reference_cfg=compose_checked(reference_overrides(variant)))
-        if cfg.study.kind in ("grid", "sobol", "morris"):
+        if cfg.study.kind in ("grid", "sobol", "morris", "optimize", "calibrate"):
             from .studies import prepare_study
 
             prepare_study(cfg, variant)

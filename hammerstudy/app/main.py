@@ -20,7 +20,9 @@ import json
 import logging
 import math
 import os
+import signal
 import sys
+import tempfile
 from pathlib import Path
 
 import hydra
@@ -31,6 +33,7 @@ from omegaconf import DictConfig
 from ..metrics.exposure import exposure_verdict
 from ..report.chapter4 import nominal_thesis_values
 from ..sim.run import SimulationError, set_cache_dir, simulate_case
+from ..study.execute import StudyInterrupted
 from ..study.store import RunStore, record_failure, record_from_result
 from .build import CACHE_DIR, build_case, compose_checked, reference_overrides
 from .compose import CONF_MODULE, add_config_dir
@@ -96,7 +99,7 @@ def _main(cfg: DictConfig) -> float:
     overrides = list(hydra_cfg.overrides.task)
     kind = cfg.study.kind
     try:
-        if kind in ("grid", "sobol", "morris"):
+        if kind in ("grid", "sobol", "morris", "optimize", "calibrate"):
             from .studies import run_study
 
             root = run_study(cfg, overrides, _group_choices())
@@ -192,6 +195,34 @@ def _single(cfg: DictConfig, overrides: list[str], hydra_cfg) -> float:
     return float(result.metrics["handle_acc_hw_rms_m_s2"])
 
 
+def _check_output_directory(overrides: list[str], multirun: bool) -> None:
+    """The run (or sweep) directory must be writable before Hydra starts: one line
+    naming the key otherwise (an existing empty directory is all it leaves)."""
+    key = "hydra.sweep.dir" if multirun else "hydra.run.dir"
+    given = [o.partition("=")[2] for o in overrides if o.partition("=")[0] == key]
+    directory = Path(given[-1]) if given else Path("outputs")
+    try:
+        directory.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=directory):
+            pass
+    except OSError as error:
+        where = f"{key} = {str(directory)!r}" if given else \
+            f"the working directory {str(Path.cwd())!r}"
+        raise ValueError(f"{where}: cannot write the run directory there "
+                         f"({error.strerror or error}); run from a writable directory or "
+                         f"set {key}=...") from None
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, handled like Ctrl-C: finished rows stored, workers stopped."""
+
+    signal_name = "SIGTERM"
+
+
+def _on_sigterm(signum, frame) -> None:  # noqa: ARG001 - the signal module's signature
+    raise Terminated()
+
+
 def main() -> None:
     """Console entry point; bad input ends with a one-line error and exit code 2
     (``--debug`` shows the traceback)."""
@@ -216,9 +247,20 @@ def main() -> None:
     if not (args.help or args.hydra_help or args.cfg or args.info or args.shell_completion):
         try:
             precheck(overrides)
+            _check_output_directory(overrides, bool(args.multirun))
         except Exception as error:  # noqa: BLE001 - every bad input ends in one line
             if _DEBUG:
                 raise
             print(f"hammerstudy: error: {one_line(error)}", file=sys.stderr)
             sys.exit(2)
-    _main()
+    signal.signal(signal.SIGTERM, _on_sigterm)
+    try:
+        _main()
+    except StudyInterrupted as interrupt:
+        print(f"hammerstudy: {interrupt.line()}", file=sys.stderr)
+        sys.exit(143 if interrupt.signal_name == "SIGTERM" else 130)
+    except KeyboardInterrupt as interrupt:
+        name = getattr(interrupt, "signal_name", "Ctrl-C")
+        print(f"hammerstudy: interrupted ({name}); what finished is stored: run the same "
+              "command to resume", file=sys.stderr)
+        sys.exit(143 if name == "SIGTERM" else 130)

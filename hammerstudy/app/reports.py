@@ -1,4 +1,4 @@
-"""Report commands: ``python -m hammerstudy.app.reports {hand-arm,chapter4} [--out DIR]``.
+"""Report commands: ``python -m hammerstudy.app.reports {hand-arm,chapter4,continuation}``.
 
 ``hand-arm``: the linear hand-arm analyses (Tables 2.3, 2.6; DPMI and transmissibility
 tables and plots like the thesis's Figures 2.7-2.14).
@@ -6,6 +6,9 @@ tables and plots like the thesis's Figures 2.7-2.14).
 beside ours with the error and whether the change from the table's nominal case agrees
 in direction; rows where no reading of the equations reproduces the thesis
 (``docs/model.md#where-the-model-and-the-thesis-disagree``) are flagged, not hidden.
+``continuation KEY=LOW:HIGH:POINTS [overrides]``: the steady state followed through
+the parameter's range, up and down (:mod:`hammerstudy.sim.continuation`), as CSV and
+bifurcation diagrams (:mod:`hammerstudy.report.continuation`).
 """
 
 from __future__ import annotations
@@ -13,10 +16,12 @@ from __future__ import annotations
 import argparse
 import csv
 import math
+import re
 import sys
 from importlib import resources
 from pathlib import Path
 
+import numpy as np
 import yaml
 from omegaconf import OmegaConf
 
@@ -27,6 +32,7 @@ from ..report.chapter4 import (
     thesis_rows,
     write_chapter4_report,
 )
+from ..report.continuation import DEFAULT_METRICS as DEFAULT_CONTINUATION_METRICS
 from ..report.hand_arm import BENT_ARM_OPTIONS, GLOVE_OPTION, HAV_OPTIONS, write_report
 from .build import hand_arm_model, simulate
 from .compose import compose
@@ -117,15 +123,121 @@ def _print_chapter4(table: list[dict]) -> None:
         )
 
 
+_SPEC = re.compile(r"^(?P<key>[A-Za-z_][\w.]*)=(?P<low>[^:]+):(?P<high>[^:]+):(?P<points>[^:]+)$")
+
+
+def parse_continuation(spec: str, case) -> tuple[str, list[float]]:
+    """``KEY=LOW:HIGH:POINTS`` -> (key, the values); one-line ValueErrors naming the key
+    or the spec."""
+    match = _SPEC.match(spec)
+    usage = "write KEY=LOW:HIGH:POINTS, e.g. tool.speed_bpm=1300:2600:40"
+    if match is None:
+        raise ValueError(f"continuation range {spec!r} is not KEY=LOW:HIGH:POINTS: {usage}")
+    key = match["key"]
+    case.numeric(key)  # unknown or not numeric: its own one-line message
+    try:
+        low, high = float(match["low"]), float(match["high"])
+        points = int(match["points"])
+    except ValueError:
+        raise ValueError(f"continuation range {spec!r}: LOW and HIGH must be numbers and "
+                         f"POINTS an integer; {usage}") from None
+    if points < 2:
+        raise ValueError(f"continuation range {spec!r}: {points} point(s); a continuation "
+                         f"needs at least 2; {usage}")
+    if not low < high:
+        raise ValueError(f"continuation range {spec!r}: LOW must be below HIGH")
+    values = list(np.linspace(low, high, points))
+    if case.field_type(key) is int:
+        values = sorted({int(round(v)) for v in values})
+        if len(values) < 2:
+            raise ValueError(f"continuation range {spec!r}: fewer than 2 distinct integer "
+                             f"values of {key}")
+    for bound in (values[0], values[-1]):
+        case.with_values({key: bound})  # outside the declared range: the key's message
+    return key, values
+
+
+def continuation_report(spec: str, overrides: list[str], out: Path | None,
+                        metrics: list[str]) -> list[Path]:
+    """Run ``python -m hammerstudy.app.reports continuation SPEC [overrides]``."""
+    from ..report.continuation import write_continuation_report
+    from ..sim.catalogue import known_metrics
+    from ..sim.continuation import continue_steady_state
+    from ..study.runner import Progress
+    from .build import default_case
+
+    case = default_case(overrides)
+    key, values = parse_continuation(spec, case)
+    for metric in metrics:
+        if metric not in known_metrics():
+            raise ValueError(f"--metrics: unknown metric {metric!r}: available metrics are "
+                             f"{', '.join(known_metrics())}")
+    quantity = case.quantity(key)
+    label = f"{quantity.description} [{quantity.unit}]" if quantity.unit else \
+        quantity.description
+    bar = Progress(2 * len(values), True, f"continuation of {key}")
+    try:
+        points = continue_steady_state(case, key, values, progress=lambda: bar.update(1))
+    finally:
+        bar.close()
+    folder = out or Path("outputs") / "continuation" / (
+        f"{key}-{values[0]:g}-{values[-1]:g}-{len(values)}")
+    return write_continuation_report(points, key, folder, parameter_label=label,
+                                     metrics=metrics,
+                                     title=f"Continuation in {key} ({' '.join(overrides)})"
+                                     if overrides else f"Continuation in {key}")
+
+
+def _parsers() -> dict[str, argparse.ArgumentParser]:
+    prog = "python -m hammerstudy.app.reports"
+    hand = argparse.ArgumentParser(prog=f"{prog} hand-arm",
+                                   description="the linear hand-arm analyses")
+    hand.add_argument("--out", type=Path, default=None, help="output directory")
+    thesis = argparse.ArgumentParser(prog=f"{prog} chapter4",
+                                     description="Tables 4.3-4.14 beside ours")
+    thesis.add_argument("--out", type=Path, default=None, help="output directory")
+    thesis.add_argument("--jobs", type=int, default=2, help="parallel simulations")
+    thesis.add_argument("overrides", nargs="*", help="solver and sim.* overrides")
+    cont = argparse.ArgumentParser(
+        prog=f"{prog} continuation",
+        description="a bifurcation diagram: the steady state followed through "
+                    "KEY=LOW:HIGH:POINTS, up and down")
+    cont.add_argument("spec", help="the parameter and its range, e.g. "
+                                   "tool.speed_bpm=1300:2600:40")
+    cont.add_argument("overrides", nargs="*", help="further overrides for every point")
+    cont.add_argument("--out", type=Path, default=None, help="output directory")
+    cont.add_argument("--metrics", default=",".join(DEFAULT_CONTINUATION_METRICS),
+                      help="comma-separated metrics to plot")
+    return {"hand-arm": hand, "chapter4": thesis, "continuation": cont}
+
+
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("report", choices=("hand-arm", "chapter4"))
-    parser.add_argument("--out", type=Path, default=None, help="output directory")
-    parser.add_argument("--jobs", type=int, default=2, help="parallel simulations (chapter4)")
-    parser.add_argument("overrides", nargs="*", help="solver and sim.* overrides (chapter4)")
-    args = parser.parse_args(argv)
-    if args.report == "hand-arm":
-        return write_report(hand_arm_cases(), args.out or Path("outputs/hand_arm_report"))
+    argv = list(sys.argv[1:] if argv is None else argv)
+    parsers = _parsers()
+    if not argv or argv[0] not in parsers:
+        names = ", ".join(parsers)
+        if argv and argv[0] in ("-h", "--help"):
+            print(f"usage: python -m hammerstudy.app.reports {{{names}}} ...\n\n{__doc__}")
+            return 0
+        print(f"hammerstudy reports: error: name a report: one of {names}", file=sys.stderr)
+        return 2
+    command = argv[0]
+    args = parsers[command].parse_intermixed_args(argv[1:])
+    try:
+        if command == "hand-arm":
+            return write_report(hand_arm_cases(), args.out or Path("outputs/hand_arm_report"))
+        if command == "continuation":
+            metrics = [m for m in args.metrics.split(",") if m]
+            written = continuation_report(args.spec, list(args.overrides), args.out, metrics)
+            print("wrote " + ", ".join(str(p) for p in written))
+            return 0
+        return _chapter4_main(args)
+    except ValueError as error:
+        print(f"hammerstudy reports: error: {str(error).splitlines()[0]}", file=sys.stderr)
+        return 2
+
+
+def _chapter4_main(args) -> int:
     out = args.out or Path("outputs/thesis_comparison")
     out.mkdir(parents=True, exist_ok=True)
     table = chapter4_comparison(args.jobs, tuple(args.overrides))

@@ -10,6 +10,7 @@ write_design_report` analyses the result. Study files: ``docs/studies.md``.
 
 from __future__ import annotations
 
+import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -17,8 +18,10 @@ from omegaconf import DictConfig, OmegaConf
 
 from ..report.design import write_design_report
 from ..sim.case import Case
-from ..study.execute import run_design_study
-from ..study.settings import DESIGN_KINDS, StudySettings
+from ..study.execute import check_size, run_design_study, study_id_of
+from ..study.search import open_storage
+from ..study.search_spec import parse_objectives
+from ..study.settings import DESIGN_KINDS, SEARCH_KINDS, StudySettings
 from ..study.study_file import StudyFile, design_factors, load_study_file
 from .build import (
     build_case,
@@ -47,7 +50,7 @@ def prepare_study(
     file, overrides and factors. Returns ``(settings, study file, base overrides, base
     case, factors)``."""
     settings = build_study_settings(cfg)
-    if settings.kind not in DESIGN_KINDS:
+    if settings.kind not in (*DESIGN_KINDS, *SEARCH_KINDS):
         raise ValueError(f"study.kind = {settings.kind!r} is not a design study")
     if settings.kind == "sobol":
         from ..study.design import check_power_of_two
@@ -65,13 +68,38 @@ def prepare_study(
                              f"{study_file.path})") from None
         raise
     factors = design_factors(study_file, case)
+    if settings.kind in DESIGN_KINDS:
+        check_size(settings, len(factors))
+    elif settings.kind == "optimize":
+        if not study_file.objectives:
+            parse_objectives(None, f"study file {study_file.path}", required=True)
+        if settings.optuna_storage:
+            open_storage(settings.optuna_storage)
+    else:
+        target_cases(study_file, base)
+    _check_writable(Path(settings.store_dir), "study.store_dir")
     return settings, study_file, base, case, factors
+
+
+def _check_writable(directory: Path, key: str) -> None:
+    """One line naming ``key`` when ``directory`` cannot be created or written."""
+    try:
+        directory.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=directory):
+            pass
+    except OSError as error:
+        raise ValueError(f"{key} = {str(directory)!r}: cannot write there "
+                         f"({error.strerror or error})") from None
 
 
 def run_study(cfg: DictConfig, overrides: list[str], group_choices: dict) -> Path:
     """Run the design study of ``cfg.study`` and write its store and report; returns the
     store directory."""
     settings, study_file, base, case, factors = prepare_study(cfg, overrides)
+    if settings.kind == "optimize":
+        return _optimize(cfg, settings, study_file, base, case, factors, group_choices)
+    if settings.kind == "calibrate":
+        return _calibrate(cfg, settings, study_file, base, factors, group_choices)
     run = run_design_study(
         case, settings, study_file, factors,
         base_overrides=base, group_choices=group_choices,
@@ -80,3 +108,66 @@ def run_study(cfg: DictConfig, overrides: list[str], group_choices: dict) -> Pat
     )
     write_design_report(run)
     return run.root
+
+
+def _optimize(cfg, settings, study_file, base, case, factors, group_choices) -> Path:
+    from ..report.search import write_search_report
+    from ..study.search import designs_of, pareto_front, run_search
+    from .build import simulate
+
+    study_id = study_id_of(settings, study_file, case, base)
+    run = run_search(case, settings, study_file, factors, study_id=study_id,
+                     base_overrides=base, group_choices=group_choices,
+                     resume=bool(cfg.resume), force=bool(cfg.force),
+                     config_yaml=OmegaConf.to_yaml(cfg))
+    front = pareto_front(run.frame, study_file)
+    objectives = [o.metric for o in study_file.objectives]
+    verification = {}
+    for index, overrides in zip(front["sample_index"], designs_of(front), strict=True):
+        result = simulate(overrides)  # from the stored overrides, as a user would
+        verification[int(index)] = {m: result.metrics[m] for m in objectives}
+    write_search_report(run, verification)
+    return run.root
+
+
+def target_cases(study_file: StudyFile, base: Sequence[str]):
+    """The calibration targets of ``study_file`` and a composed :class:`Case` per target
+    case (the base overrides, then the case's own), checked before any run."""
+    from ..study.calibrate import read_targets
+
+    where, text = study_file.target_text()
+    targets = read_targets(text, where)
+    cases = {}
+    for target in targets:
+        if target.case in cases:
+            continue
+        overrides = [*base, *target.overrides]
+        try:
+            check_group_choices(overrides)
+            composed = build_case(compose_checked(overrides),
+                                  reference_cfg=compose_checked(reference_overrides(overrides)),
+                                  labels={"overrides": " ".join(target.overrides)})
+        except ValueError as error:
+            raise ValueError(f"{where}: case {target.case!r}: {error}") from None
+        cases[target.case] = composed
+    return targets, cases
+
+
+def _calibrate(cfg, settings, study_file, base, factors, group_choices) -> Path:
+    import logging
+
+    from ..report.calibrate import write_calibration_report
+    from ..study.calibrate import calibrate
+
+    targets, cases = target_cases(study_file, base)
+    first = next(iter(cases.values()))
+    study_id = study_id_of(settings, study_file, first, base,
+                           extra=study_file.target_text()[1])
+    log = logging.getLogger("hammerstudy")
+    result = calibrate(cases, targets, factors, settings, study_file, study_id=study_id,
+                       base_overrides=base, group_choices=group_choices,
+                       config_yaml=OmegaConf.to_yaml(cfg),
+                       progress=(lambda line: log.info("calibration: %s", line))
+                       if settings.progress else None)
+    write_calibration_report(result)
+    return result.root

@@ -108,7 +108,8 @@ def pack_model(
     p[P.OMEGA] = tool.crank_speed_rad_s
     p[P.CRANK_PHASE] = crank_phase_rad
     p[P.A_UH] = orifice_area_m2(tool)
-    p[P.M_C] = tool.mass_body_kg + hand.contact_mass_kg
+    # a flexible handle (models/handle.py) takes its mass from the body's
+    p[P.M_C] = tool.mass_body_kg - tool.handle_mass_kg + hand.contact_mass_kg
     p[P.BODY_MASS_ONLY] = tool.mass_body_kg
     p[P.F_PUSH] = hand.push_n
     p[P.HANDLE_REF] = handle_reference_m

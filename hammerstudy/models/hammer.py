@@ -138,9 +138,23 @@ class ToolParameters:
                                          source="beyond the thesis", kernel="CLIP")
     leak_area_m2: float = non_negative("always-open seal leak of the upper chamber", "m^2",
                                        source="beyond the thesis", kernel="LEAK_AREA")
+    handle_mass_kg: float = non_negative(
+        "handle mass on a flexible mount (0: rigid handle)", "kg", symbol="m_h",
+        source="beyond the thesis, docs/model.md#flexible-handle", default=0.0)
+    handle_stiffness_n_per_m: float = positive(
+        "handle-mount stiffness", "N/m", symbol="k_h",
+        source="beyond the thesis, docs/model.md#flexible-handle", default=1.0e6)
+    handle_damping_ns_per_m: float = non_negative(
+        "handle-mount damping", "N s/m", symbol="c_h",
+        source="beyond the thesis, docs/model.md#flexible-handle", default=100.0)
 
     def __post_init__(self) -> None:
         check_declared(self, "tool")
+        if self.handle_mass_kg >= self.mass_body_kg:
+            raise ValueError(
+                f"tool.handle_mass_kg = {self.handle_mass_kg:g} must be below "
+                f"tool.mass_body_kg = {self.mass_body_kg:g} (the handle is part of the body)"
+            )
         if self.min_speed_bpm > self.max_speed_bpm:
             raise ValueError(
                 f"tool.min_speed_bpm = {self.min_speed_bpm:g} must not exceed "

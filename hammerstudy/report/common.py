@@ -1,24 +1,54 @@
 """Helpers shared by the reports: Markdown tables, number formatting, figures, the
-factor table, metric checks.
+factor table, metric checks, and what a column *is*.
 
 Every report writes into one output directory and returns the path of its
 ``report.md``, whose images are linked relatively, so the directory can be moved or
 published as a whole. No report module knows Hydra or the model: they take analysis
 results of :mod:`hammerstudy.study.sensitivity` or a plain results frame.
+
+Labels
+------
+:func:`column_info` / :func:`column_label` say what a store column or factor is in
+words and units, so no axis, legend or table header shows a raw key:
+
+* ``cfg.<group>.<field>`` and design factors ``<group>.<field>``: the parameter's
+  declaration (:func:`hammerstudy.models.validation.quantities` of the class that
+  :data:`hammerstudy.sim.case.GROUPS` names), e.g. ``"blow rate [bpm]"``;
+* metrics: the catalogue (:func:`hammerstudy.sim.catalogue.axis_label`), e.g.
+  ``"handle a_hw [m/s²]"``;
+* ``group.<g>``: the option group (``"hand-arm model"``), whose options
+  :func:`variant_label` names in words (``"6-DOF bent arm, 75 N push"``).
+
+Unknown names fall back to themselves. :data:`REGIME_STYLE` gives each regime its
+colour, marker and legend name; :func:`regime_share_lines`, :func:`regime_map_lines`
+and :func:`exposure_lines` are the sections the design and grid reports share.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import functools
 import math
 import re
+import typing
 from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
+
+import numpy as np
+import pandas as pd
 
 __all__ = [
     "check_metrics", "META_COLUMNS", "PLOTTED_STATUSES", "DIGITS", "factor_info", "factor_lines",
     "finite", "fmt_g", "md", "md_table", "fmt_num", "pyplot", "save_figure", "select_rows", "slug",
     "unique_slugs",
+    "ColumnInfo", "column_info", "column_label", "short_label", "named", "pretty_unit", "fmt_value",
+    "GROUP_NAMES", "VARIANT_NAMES", "variant_label", "variant_columns",
+    "REGIME_NAMES", "REGIME_MEANINGS", "ORBIT_MEANINGS", "REGIME_STYLE", "regime_style",
+    "regime_guide", "EXPOSURE_CLASSES", "exposure_rows", "exposure_lines",
+    "regime_share_lines", "regime_map_lines", "regime_map_figure", "working_mask",
+    "frame_factor_columns", "design_clusters",
 ]
 
 #: Record columns that are bookkeeping, never metrics (see the runner).
@@ -157,22 +187,616 @@ def factor_info(factors: Iterable[Any] | None) -> list[dict[str, Any]]:
 
 
 def factor_lines(factors: list[dict[str, Any]]) -> list[str]:
+    """The factor table: what each factor is (words, symbol, unit from its
+    declaration), its key and its range."""
     if not factors:
         return []
     rows = []
     for d in factors:
+        info = column_info(d["name"], unit=d.get("units"))
         rows.append(
             (
+                info.name,
                 f"`{d['name']}`",
+                info.symbol,
                 fmt_g(d["low"]) if "low" in d else "",
                 fmt_g(d["high"]) if "high" in d else "",
                 d.get("scale", "linear") if "low" in d else "",
-                d.get("units") or "",
+                info.unit,
+                info.source,
             )
         )
+    keep = [i for i in range(8) if i in (0, 1, 6) or any(r[i] for r in rows)]
+    header = ("factor", "key", "symbol", "low", "high", "scale", "unit", "source")
     return [
         "",
         "Factors (sampled uniformly on [low, high]; log: uniform in log10):",
         "",
-        *md_table(("factor", "low", "high", "scale", "units"), rows),
+        *md_table([header[i] for i in keep], [[r[i] for i in keep] for r in rows]),
     ]
+
+
+# --------------------------------------------------------------------------------------
+# what a column is: labels and units
+# --------------------------------------------------------------------------------------
+_SUPERSCRIPT = str.maketrans("0123456789-", "⁰¹²³⁴⁵⁶⁷⁸⁹⁻")
+_ITEM = re.compile(r"^(.*)\[(\d+)\]$")
+
+
+def pretty_unit(unit: str) -> str:
+    """``"m/s^2"`` → ``"m/s²"``, ``"kg m^2"`` → ``"kg m²"`` (powers as superscripts)."""
+    return re.sub(r"\^(-?\d+)", lambda m: m.group(1).translate(_SUPERSCRIPT), str(unit or ""))
+
+
+@dataclass(frozen=True)
+class ColumnInfo:
+    """What a column or factor is: ``name`` in words, ``unit``, the long
+    ``description``, thesis ``symbol`` and ``source`` (empty when not known)."""
+
+    key: str
+    name: str
+    unit: str = ""
+    description: str = ""
+    symbol: str = ""
+    source: str = ""
+
+    @property
+    def label(self) -> str:
+        """``"blow rate [bpm]"`` (no brackets without a unit)."""
+        return f"{self.name} [{self.unit}]" if self.unit else self.name
+
+
+#: What the option groups (``group.<g>`` columns) are.
+GROUP_NAMES = {
+    "hav": "hand-arm model",
+    "glove": "glove",
+    "tool": "tool",
+    "workpiece": "workpiece",
+    "solver": "integrator",
+    "study": "study kind",
+}
+
+#: The shipped options of each group in words (unknown options keep their name).
+VARIANT_NAMES: dict[str, dict[str, str]] = {
+    "hav": {
+        "adewusi_6dof_p75": "6-DOF bent arm, 75 N push",
+        "adewusi_6dof_p50": "6-DOF bent arm, 50 N push",
+        "iso10068_4dof": "4-DOF ISO 10068",
+        "reynolds_soedel_1dof": "1-DOF Reynolds & Soedel",
+        "none": "rigid hand (no hand-arm model)",
+    },
+    "glove": {"dong_air_bladder": "air-bladder glove", "none": "bare hand"},
+    "tool": {"bosch_11313evs": "Bosch 11313 EVS"},
+    "workpiece": {"energy_dissipator": "steel-ball energy dissipator"},
+    "solver": {"dopri5": "Dormand-Prince 5(4), adaptive", "rk4": "RK4, fixed step"},
+}
+
+_SPECIAL = {
+    "status": ColumnInfo("status", "run status"),
+    "regime": ColumnInfo("regime", "regime"),
+    "orbit": ColumnInfo("orbit", "orbit"),
+    "sample_index": ColumnInfo("sample_index", "design row"),
+}
+
+
+@functools.cache
+def _group_classes() -> dict[str, tuple[type, ...]]:
+    """Config prefix → the parameter classes that can fill it (every hand-arm kind
+    for ``hav``), from :data:`~hammerstudy.sim.case.GROUPS` and the Case annotations."""
+    from ..sim.case import GROUPS, Case
+
+    hints = typing.get_type_hints(Case)
+    out: dict[str, tuple[type, ...]] = {}
+    for prefix, attr in GROUPS.items():
+        kind = hints.get(attr)
+        args = typing.get_args(kind) or (kind,)
+        out[prefix] = tuple(a for a in args if isinstance(a, type) and dataclasses.is_dataclass(a))
+    return out
+
+
+def _declaration(key: str):
+    """``(Quantity, item index or None)`` of a ``cfg.<group>.<field>[i]`` or
+    ``<group>.<field>`` key, or None."""
+    from ..models.validation import quantities
+
+    k = key[4:] if key.startswith("cfg.") else key
+    item = None
+    m = _ITEM.match(k)
+    if m:
+        k, item = m.group(1), int(m.group(2))
+    group, _, name = k.partition(".")
+    if not name or "." in name:
+        return None
+    for cls in _group_classes().get(group, ()):
+        q = quantities(cls).get(name)
+        if q is not None:
+            return q, item
+    return None
+
+
+def _short(description: str) -> str:
+    """The description as a label: without a trailing parenthetical remark
+    (``"blow rate (crank speed)"`` → ``"blow rate"``), and a long one cut at its first
+    ``":"`` or ``";"`` (``"how the measured cycle is reached: 'orbit' ..."`` → ``"how
+    the measured cycle is reached"``)."""
+    text = re.sub(r"\s*\([^()]*\)\s*$", "", description).strip() or description
+    if len(text) > 40:
+        text = re.split(r"[:;] ", text, maxsplit=1)[0]
+    return text
+
+
+@functools.lru_cache(maxsize=4096)
+def _column_info(key: str, unit: str | None) -> ColumnInfo:
+    from ..sim.catalogue import METRICS
+
+    if key in METRICS:
+        m = METRICS[key]
+        return ColumnInfo(key, m.label, pretty_unit(m.unit), m.description)
+    if key in _SPECIAL:
+        return _SPECIAL[key]
+    if key.startswith("group."):
+        group = key[len("group."):]
+        return ColumnInfo(key, GROUP_NAMES.get(group, group))
+    found = _declaration(key)
+    if found is not None:
+        q, item = found
+        name = _short(q.description)
+        symbol = q.symbol
+        if item is not None:
+            name = f"{name}, item {item + 1}"
+            symbol = ""
+        return ColumnInfo(key, name, pretty_unit(q.unit or unit or ""), q.description, symbol,
+                          q.source)
+    return ColumnInfo(key, key, pretty_unit(unit or ""))
+
+
+def column_info(key: str, unit: str | None = None) -> ColumnInfo:
+    """What the column or factor ``key`` is (see the module doc); ``unit`` is used
+    when the key has no declaration (e.g. the ``units`` of a test factor)."""
+    return _column_info(str(key), unit or None)
+
+
+def column_label(key: str, unit: str | None = None) -> str:
+    """``"blow rate [bpm]"``, ``"handle a_hw [m/s²]"``, ``"hand-arm model"``."""
+    return column_info(key, unit).label
+
+
+def short_label(key: str) -> str:
+    """The words without the unit: ``"blow rate"``."""
+    return column_info(key).name
+
+
+def named(key: str, unit: str | None = None) -> str:
+    """``"blow rate (`tool.speed_bpm`)"``, or just ``"`x1`"`` for a key without words."""
+    name = column_info(key, unit).name
+    return f"{name} (`{key}`)" if name != key else f"`{key}`"
+
+
+def variant_label(column: str, option: Any) -> str:
+    """An option of a ``group.<g>`` column in words (``adewusi_6dof_p75`` → ``"6-DOF
+    bent arm, 75 N push"``); unknown options, and values of other columns, as they are."""
+    group = str(column).removeprefix("group.")
+    return VARIANT_NAMES.get(group, {}).get(str(option), str(option))
+
+
+def variant_columns(frame: pd.DataFrame, exclude: Iterable[str] = ("group.study",)) -> list[str]:
+    """The ``group.<g>`` columns whose option varies over the frame's rows."""
+    skip = set(exclude)
+    return [c for c in frame.columns if str(c).startswith("group.") and c not in skip
+            and frame[c].astype(object).where(frame[c].notna(), "").nunique() > 1]
+
+
+def fmt_value(value: Any, unit: str = "") -> str:
+    """A level with its unit: ``"1300 bpm"``, ``"0.00475 m"``, ``"none"``."""
+    if isinstance(value, bool | np.bool_):
+        text = "yes" if value else "no"
+    elif isinstance(value, int | float | np.number):
+        text = fmt_g(value)
+    else:
+        return str(value)
+    return f"{text} {unit}" if unit else text
+
+
+# --------------------------------------------------------------------------------------
+# regimes and orbits
+# --------------------------------------------------------------------------------------
+#: Regime labels in words (legends).
+REGIME_NAMES = {
+    "working": "working cycle",
+    "sealed": "sealed",
+    "no_impact": "no impact",
+    "multi_impact": "multi-impact",
+    "skipped_blows": "skipped blows",
+    "failed": "failed (no result)",
+}
+#: What each regime means (the store's ``regime`` column, sim/measure.py).
+REGIME_MEANINGS = {
+    "working": "one blow in every crank revolution and the orifices open: the tool's "
+    "working cycle",
+    "sealed": "the upper orifices never open: the chamber is a trapped air spring",
+    "no_impact": "the striker never hits the bolt",
+    "multi_impact": "some revolution holds more than one blow",
+    "skipped_blows": "some revolution holds no blow (and none holds two)",
+    "failed": "the run failed: no metrics (the error is in the store)",
+}
+#: What each orbit label means (the store's ``orbit`` column, sim/orbit.py).
+ORBIT_MEANINGS = {
+    "periodic": "a stable periodic orbit converged; metrics over exactly one period",
+    "unstable": "the shooting converged to an unstable orbit, so the motion is not that "
+    "orbit; metrics from a measured window",
+    "quasi_periodic": "no period up to sim.max_period_revs: a stationary motion that does "
+    "not repeat (torus or chaos); metrics from a measured window",
+    "not_converged": "sim.max_settle_s ran out while the motion was still settling; "
+    "metrics from a measured window",
+    "failed": "the run failed: no orbit",
+}
+#: Colour and marker of each regime in every plot.
+REGIME_STYLE = {
+    "working": ("tab:blue", "o"),
+    "sealed": ("crimson", "X"),
+    "no_impact": ("black", "s"),
+    "multi_impact": ("darkorange", "^"),
+    "skipped_blows": ("purple", "v"),
+    "failed": ("0.5", "x"),
+}
+
+
+def regime_style(regime: Any) -> tuple[str, str, str]:
+    """``(colour, marker, legend name)`` of a regime label (unknown labels: grey)."""
+    key = str(regime)
+    colour, marker = REGIME_STYLE.get(key, ("0.35", "D"))
+    return colour, marker, REGIME_NAMES.get(key, key.replace("_", " "))
+
+
+def regime_guide() -> str:
+    """The paragraph that explains the regime and orbit labels."""
+    regimes = "; ".join(f"*{REGIME_NAMES[k]}* (`{k}`): {REGIME_MEANINGS[k]}"
+                        for k in ("working", "sealed", "no_impact", "multi_impact",
+                                  "skipped_blows"))
+    orbits = "; ".join(f"*{k.replace('_', '-')}*: {ORBIT_MEANINGS[k]}"
+                       for k in ("periodic", "unstable", "quasi_periodic", "not_converged"))
+    return (f"**Regimes** (what the tool does): {regimes}. Runs in a regime other than the "
+            f"working cycle have status `weak-regime`: they ran, and their metrics are "
+            f"real, but they describe a tool that is not chipping normally. "
+            f"**Orbits** (how the steady state was found): {orbits}.")
+
+
+def working_mask(frame: pd.DataFrame) -> pd.Series:
+    """True for rows in the working cycle (``regime == "working"``; without a regime
+    column, ``status == "ok"``)."""
+    if "regime" in frame.columns:
+        return frame["regime"].astype(object).eq("working")
+    if "status" in frame.columns:
+        return frame["status"].astype(object).eq("ok")
+    return pd.Series(True, index=frame.index)
+
+
+def _labels_of(frame: pd.DataFrame, column: str) -> pd.Series:
+    """The regime/orbit label of every row, ``"failed"`` for failed rows."""
+    values = frame[column].astype(object) if column in frame.columns else pd.Series(
+        None, index=frame.index, dtype=object)
+    if "status" in frame.columns:
+        values = values.where(frame["status"].astype(object).ne("failed"), "failed")
+    return values.where(values.notna(), "failed" if "status" in frame.columns else "unknown")
+
+
+def regime_share_lines(frame: pd.DataFrame) -> list[str]:
+    """Tables of the share of each regime and orbit label among the rows."""
+    if frame.empty or ("regime" not in frame.columns and "orbit" not in frame.columns):
+        return []
+    n = len(frame)
+    lines = []
+    for column, meanings, title in (("regime", REGIME_MEANINGS, "regime"),
+                                    ("orbit", ORBIT_MEANINGS, "orbit")):
+        if column not in frame.columns:
+            continue
+        counts = _labels_of(frame, column).value_counts()
+        order = [k for k in meanings if k in counts.index] + [
+            k for k in counts.index if k not in meanings]
+        rows = []
+        for k in order:
+            name = REGIME_NAMES.get(k, k.replace("_", " ")) if column == "regime" else (
+                k.replace("_", "-"))
+            rows.append((name, f"`{k}`", int(counts[k]), f"{100 * counts[k] / n:.0f} %",
+                         meanings.get(k, "")))
+        lines += ["", *md_table((title, "label", "rows", "share", "meaning"), rows)]
+    return lines
+
+
+# --------------------------------------------------------------------------------------
+# which factors drive the regime
+# --------------------------------------------------------------------------------------
+def frame_factor_columns(frame: pd.DataFrame, factors: Iterable[str]) -> dict[str, str]:
+    """Factor name → its column in ``frame`` (the name itself or ``cfg.<name>``);
+    factors without a numeric column are left out."""
+    out = {}
+    for f in factors:
+        for col in (f, f"cfg.{f}"):
+            if col in frame.columns and pd.api.types.is_numeric_dtype(frame[col]) and not (
+                    pd.api.types.is_bool_dtype(frame[col])):
+                out[f] = col
+                break
+    return out
+
+
+def regime_map_figure(frame: pd.DataFrame, x: str, y: str, *, units: Mapping[str, str] = {}):
+    """Scatter of the rows over the factor columns ``x`` and ``y``, one colour and marker
+    per regime (failed rows as grey crosses), with a legend; returns the figure."""
+    plt = pyplot()
+    fig, ax = plt.subplots(figsize=(7.5, 5.0))
+    labels = _labels_of(frame, "regime")
+    order = [k for k in REGIME_STYLE if k in set(labels)] + sorted(
+        set(labels) - set(REGIME_STYLE))
+    for k in order:
+        sel = frame[labels == k]
+        colour, marker, name = regime_style(k)
+        hollow = marker in ("o", "s", "^", "v", "D") and k != "working"
+        ax.scatter(sel[x], sel[y], marker=marker, s=26 if k == "working" else 40,
+                   c="none" if hollow else colour, edgecolors=colour, linewidths=1.2,
+                   alpha=0.55 if k == "working" else 0.9, label=f"{name} ({len(sel)})",
+                   zorder=2 if k == "working" else 3)
+    ax.set_xlabel(column_label(x, units.get(x)))
+    ax.set_ylabel(column_label(y, units.get(y)))
+    ax.set_title("Regime of each run over the two factors that separate them best",
+                 fontsize=10)
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), title="regime",
+              title_fontsize=8)
+    return fig
+
+
+def design_clusters(frame: pd.DataFrame, block: int | None) -> np.ndarray | None:
+    """The design block of every row (``sample_index // block``: the Saltelli blocks
+    of a Sobol' design, the trajectories of a Morris design), or None when the rows
+    are not the whole design in blocks of ``block``."""
+    if not block or block < 2 or len(frame) % block:
+        return None
+    idx = (frame["sample_index"].to_numpy() if "sample_index" in frame.columns
+           else np.arange(len(frame)))
+    try:
+        idx = idx.astype(int)
+    except (TypeError, ValueError):
+        return None
+    if sorted(idx.tolist()) != list(range(len(frame))):
+        return None
+    return idx // block
+
+
+def regime_map_lines(
+    out: Path,
+    frame: pd.DataFrame,
+    factors: Iterable[str],
+    *,
+    units: Mapping[str, str] | None = None,
+    clusters: Any = None,
+    png: str = "regime_map.png",
+    min_rows: int = 5,
+    seed: int | None = 0,
+    conditional: bool = False,
+    blocks: str = "design blocks",
+) -> list[str]:
+    """The "Regime map" section: the share of each regime and orbit, the factors that
+    decide whether a run reaches the working cycle (Monte Carlo filtering,
+    :func:`~hammerstudy.study.sensitivity.regime_sensitivity`) and a scatter over the
+    two strongest of them coloured by regime (``png`` in ``out``).
+
+    ``factors`` are names (``tool.speed_bpm``) or columns of ``frame``; ``units``
+    gives units of factors without a declaration; ``clusters`` (design block per row,
+    :func:`design_clusters`) makes the permutation test move whole blocks (named
+    ``blocks`` in the text: "design blocks", "trajectories"); ``conditional`` says
+    that the report has conditional indices over the working runs.
+    """
+    from ..study.sensitivity import regime_sensitivity
+
+    units = dict(units or {})
+    if frame.empty or ("regime" not in frame.columns and "status" not in frame.columns):
+        return []
+    lines = ["", "## Regime map", ""]
+    lines.append(
+        "Which regime each run ended in, and which factors decide whether it reaches the "
+        "working cycle. The indices below are computed over all runs, weak regimes "
+        "included" + ("; the conditional indices use the working runs only." if conditional
+                      else "."))
+    lines += regime_share_lines(frame)
+    ran = (frame["status"].astype(object).ne("failed") if "status" in frame.columns
+           else pd.Series(True, index=frame.index)).to_numpy(dtype=bool)
+    cols = frame_factor_columns(frame, factors)
+    working = working_mask(frame).to_numpy(dtype=bool)
+    n_w, n_o = int((working & ran).sum()), int((~working & ran).sum())
+    lines.append("")
+    if not cols:
+        lines.append("No factor columns in the rows: no regime sensitivity.")
+        return lines
+    if n_o == 0:
+        lines.append(f"Every one of the {n_w} runs that ran reached the working cycle: no "
+                     "factor changes the regime over these ranges.")
+        return lines
+    if n_w == 0:
+        lines.append(f"None of the {n_o} runs reached the working cycle: no regime "
+                     "sensitivity (nothing to compare with).")
+        return lines
+    if min(n_w, n_o) < min_rows:
+        lines.append(f"Only {min(n_w, n_o)} runs on one side of the split ({n_w} working, "
+                     f"{n_o} not): too few for a regime sensitivity (need {min_rows}).")
+        return lines
+    X = frame[list(cols.values())].to_numpy(dtype=float)
+    rs = regime_sensitivity(X, working, names=list(cols), valid=ran, clusters=clusters,
+                            seed=seed)
+    rs.assign(factor_label=[column_label(f, units.get(f)) for f in rs.index]).to_csv(
+        Path(out) / "regime_sensitivity.csv")
+    alpha = 0.05 / len(cols)
+    rows = []
+    for rank, (f, r) in enumerate(rs.iterrows(), start=1):
+        info = column_info(f, units.get(f))
+        drives = finite(r["p_value"]) and r["p_value"] < alpha
+        where = ""
+        if drives and r["median_other"] != r["median_behavioural"]:
+            where = (" (other regimes at lower values)" if r["median_other"]
+                     < r["median_behavioural"] else " (other regimes at higher values)")
+        rows.append((rank, info.name, f"`{f}`", fmt_num(r["ks"], 2),
+                     f"{r['p_value']:.2g}" if finite(r["p_value"]) else "n/a",
+                     fmt_value(r["median_behavioural"], info.unit),
+                     fmt_value(r["median_other"], info.unit),
+                     ("drives the regime" + where) if drives else ""))
+    how = (f"labels moved by whole {blocks}, whose rows share coordinates"
+           if rs.attrs.get("clustered") else "labels permuted over the rows")
+    lines += [
+        f"Regional sensitivity (Monte Carlo filtering, Hornberger & Spear 1981) of the "
+        f"regime indicator *working vs not* over the {n_w + n_o} runs that ran ({n_w} "
+        f"working, {n_o} in other regimes): for each factor, the Kolmogorov-Smirnov "
+        f"distance D between its values in the working runs and in the others (0: the "
+        f"regime does not depend on it; 1: the two groups do not overlap), and the share "
+        f"of {rs.attrs.get('num_permutations')} permutations ({how}) with a D at least as "
+        f"large (p-value). *drives the regime*: p < {alpha:.2g} (0.05 shared over the "
+        f"{len(cols)} factors). Data, with the Cramér-von Mises statistic of "
+        "`SALib.analyze.rsa`: `regime_sensitivity.csv`.",
+        "",
+        *md_table(("rank", "factor", "key", "KS distance D", "p-value", "median, working",
+                   "median, other regimes", "verdict"), rows),
+    ]
+    drivers = [f for f, r in rs.iterrows() if finite(r["p_value"]) and r["p_value"] < alpha]
+    lines.append("")
+    if drivers:
+        lines.append("**The regime is driven by** " + ", ".join(
+            f"{short_label(f)} (D = {fmt_num(rs.loc[f, 'ks'], 2)})" for f in drivers) + ".")
+    else:
+        lines.append("No factor separates the working runs from the others clearly "
+                     f"(no p < {alpha:.2g}): at this sample size the regime changes look "
+                     "scattered over the design space.")
+    top = [f for f in rs.index if finite(rs.loc[f, "ks"])][:2]
+    if len(top) == 2:
+        fig = regime_map_figure(frame, cols[top[0]], cols[top[1]],
+                                units={cols[f]: units.get(f, "") for f in top})
+        path = save_figure(fig, Path(out) / png)
+        lines += ["", f"![regime of each run over {short_label(top[0])} and "
+                      f"{short_label(top[1])}]({path.name})"]
+    return lines
+
+
+# --------------------------------------------------------------------------------------
+# exposure: A(8) and the EU verdict
+# --------------------------------------------------------------------------------------
+#: Verdict classes of a daily exposure A(8) against the EU values (2002/44/EC).
+EXPOSURE_CLASSES = ("below the action value", "above the action value",
+                    "above the limit value")
+_HOURS = "cfg.exposure.daily_hours"
+
+
+def _exposure_class(a8: float) -> str:
+    from ..metrics.exposure import EU_ACTION_VALUE_M_S2, EU_LIMIT_VALUE_M_S2
+
+    if a8 > EU_LIMIT_VALUE_M_S2:
+        return EXPOSURE_CLASSES[2]
+    if a8 > EU_ACTION_VALUE_M_S2:
+        return EXPOSURE_CLASSES[1]
+    return EXPOSURE_CLASSES[0]
+
+
+def exposure_rows(frame: pd.DataFrame) -> pd.DataFrame | None:
+    """Per row that ran: ``a8``, ``hours``, ``t_action``, ``t_limit``, ``verdict``
+    (one of :data:`EXPOSURE_CLASSES`) and ``line`` (the one-line
+    :func:`~hammerstudy.metrics.exposure.exposure_verdict`), indexed like ``frame``.
+
+    Uses the rows' ``a8_m_s2`` and times at ``cfg.exposure.daily_hours``, or works them
+    out from ``handle_acc_hw_rms_m_s2``; None when neither is there.
+    """
+    from ..metrics.exposure import (
+        REFERENCE_DURATION_H,
+        exposure_verdict,
+        time_to_action_value_h,
+        time_to_limit_value_h,
+    )
+
+    rows = frame
+    if "status" in frame.columns:
+        rows = frame[frame["status"].astype(object).ne("failed")]
+    hw = pd.to_numeric(rows.get("handle_acc_hw_rms_m_s2"), errors="coerce") if (
+        "handle_acc_hw_rms_m_s2" in rows.columns) else None
+    a8 = pd.to_numeric(rows["a8_m_s2"], errors="coerce") if "a8_m_s2" in rows.columns else None
+    hours = pd.to_numeric(rows[_HOURS], errors="coerce") if _HOURS in rows.columns else None
+    if a8 is None and (hw is None or hours is None):
+        return None
+    if hours is None:
+        if hw is None:
+            return None
+        with np.errstate(divide="ignore", invalid="ignore"):
+            hours = REFERENCE_DURATION_H * (a8 / hw) ** 2
+    if a8 is None:
+        a8 = hw * np.sqrt(hours / REFERENCE_DURATION_H)
+    out = pd.DataFrame({"a8": a8.astype(float), "hours": hours.astype(float)}, index=rows.index)
+    for col, fn in (("t_action", time_to_action_value_h), ("t_limit", time_to_limit_value_h)):
+        src = "time_to_action_value_h" if col == "t_action" else "time_to_limit_value_h"
+        if src in rows.columns:
+            out[col] = pd.to_numeric(rows[src], errors="coerce").astype(float)
+        elif hw is not None:
+            out[col] = [fn(v) if finite(v) and v > 0 else math.inf for v in hw]
+        else:
+            out[col] = math.nan
+    out = out[np.isfinite(out["a8"]) & np.isfinite(out["hours"])]
+    out["verdict"] = [_exposure_class(v) for v in out["a8"]]
+    out["line"] = [
+        exposure_verdict({"a8_m_s2": r.a8, "time_to_action_value_h": r.t_action,
+                          "time_to_limit_value_h": r.t_limit}, r.hours)
+        for r in out.itertuples()
+    ]
+    return out
+
+
+def exposure_lines(
+    frame: pd.DataFrame,
+    groups: Sequence[tuple[str, pd.Series]] | None = None,
+    *,
+    heading: str = "## Exposure: A(8) and the EU values",
+) -> list[str]:
+    """The exposure section: A(8) at the rows' ``exposure.daily_hours`` and the share of
+    rows in each verdict class, per group (``(name, boolean mask over frame)``;
+    default: all rows, then the working rows and the weak regimes when both occur, or
+    one group per variant when a ``group.<g>`` column varies), with the verdict line of
+    each group's median and worst row."""
+    from ..metrics.exposure import EU_ACTION_VALUE_M_S2, EU_LIMIT_VALUE_M_S2
+
+    ex = exposure_rows(frame)
+    if ex is None or ex.empty:
+        return []
+    if groups is None:
+        groups = [("all runs", pd.Series(True, index=frame.index))]
+        vcols = variant_columns(frame)
+        if vcols:
+            keys = frame[vcols].astype(object).where(frame[vcols].notna(), "none")
+            for combo in dict.fromkeys(keys.itertuples(index=False, name=None)):
+                mask = (keys == pd.Series(combo, index=vcols)).all(axis=1)
+                groups.append((", ".join(variant_label(c, v) for c, v in zip(vcols, combo,
+                                                                              strict=True)),
+                               mask))
+        elif "regime" in frame.columns:
+            w = working_mask(frame)
+            weak = frame["status"].astype(object).eq("weak-regime") if (
+                "status" in frame.columns) else ~w
+            if w.any() and weak.any():
+                groups += [("working cycle", w), ("weak regimes", weak)]
+    hours = sorted(set(ex["hours"].round(6)))
+    at = " / ".join(f"{h:g} h" for h in hours)
+    lines = ["", heading, ""]
+    lines.append(
+        f"A(8) = a_hw √(T / 8 h) at the daily use T = exposure.daily_hours = {at} (ISO 5349-1 "
+        f"Eq. 2; one modelled axis, a_hv = a_hw), against the EU action value "
+        f"{EU_ACTION_VALUE_M_S2:g} m/s² and limit value {EU_LIMIT_VALUE_M_S2:g} m/s² "
+        "(2002/44/EC). Failed runs have no exposure and are left out.")
+    rows = []
+    verdicts = []
+    for name, mask in groups:
+        idx = [i for i in ex.index if bool(mask.get(i, False))]
+        sub = ex.loc[idx]
+        if sub.empty:
+            continue
+        shares = [f"{100 * (sub['verdict'] == c).mean():.0f} %" for c in EXPOSURE_CLASSES]
+        order = sub.sort_values("a8", kind="stable")
+        median_row = order.iloc[(len(order) - 1) // 2]
+        worst = order.iloc[-1]
+        rows.append((name, len(sub), fmt_g(median_row["a8"]),
+                     f"{fmt_g(sub['a8'].min())} – {fmt_g(sub['a8'].max())}", *shares))
+        verdicts.append(f"- {name}: median run: {median_row['line']}"
+                        + (f"; worst run: {worst['line']}" if len(order) > 1 else ""))
+    lines += ["", *md_table(("runs", "n", "A(8) of the median run [m/s²]",
+                             "A(8) range [m/s²]", *EXPOSURE_CLASSES), rows), "", *verdicts]
+    return lines

@@ -1,13 +1,23 @@
 """Markdown + PNG report of a grid or a sweep: :func:`write_grid_report`.
 
 ``grid_<metric>__<factor>.png``: each metric against each swept factor, one colour
-per variant. With several swept factors the other factors are shown as follows
-(``others="auto"``): when they take at most ``max_lines`` combinations, one line per
-combination (line style/marker per combination); beyond that, the mean over the
-other factors with a min–max band, so the plot stays readable. ``others="lines"`` or
-``"band"`` forces one mode. Rows whose ``status`` is not ``"ok"`` or ``"weak-regime"``
-(failed runs), and rows whose metric is NaN/inf, are skipped and counted in the
-report. ``grid_summary.csv`` holds ``metric, factor, level, variant, n, mean, min, max``.
+per variant (the option of one or more ``group.<g>`` columns, named in words:
+"6-DOF bent arm, 75 N push"). Axes, legends and table headers carry each quantity's
+name and unit (:func:`~hammerstudy.report.common.column_label`); runs in a weak regime
+(status ``weak-regime``) are drawn on top of the lines with their regime's own marker
+and colour and a legend entry ("sealed", ...). With several swept factors the other
+factors are shown as follows (``others="auto"``): when they take at most
+``max_lines`` combinations, one line per combination (line style/marker per
+combination); beyond that, the mean over the other factors with a min–max band, so
+the plot stays readable. ``others="lines"`` or ``"band"`` forces one mode. Rows whose
+``status`` is not ``"ok"`` or ``"weak-regime"`` (failed runs), and rows whose metric is
+NaN/inf, are skipped and counted in the report.
+
+The report opens with a "how to read this report" paragraph and has a regimes section
+(share of each regime and orbit) and an exposure section: the share of runs below the
+EU action value, above it and above the limit value per variant, and one verdict line
+(:func:`~hammerstudy.metrics.exposure.exposure_verdict`) per level and variant.
+``grid_summary.csv`` holds ``metric, factor, level, variant, n, mean, min, max``.
 """
 
 from __future__ import annotations
@@ -22,24 +32,40 @@ import pandas as pd
 from .common import (
     META_COLUMNS,
     PLOTTED_STATUSES,
+    REGIME_STYLE,
+    column_info,
+    column_label,
+    exposure_lines,
+    exposure_rows,
     fmt_g,
+    fmt_value,
+    md,
     md_table,
+    named,
     pyplot,
+    regime_guide,
+    regime_share_lines,
+    regime_style,
     save_figure,
     select_rows,
+    short_label,
     unique_slugs,
+    variant_label,
 )
 
-__all__ = ["write_grid_report"]
+__all__ = ["write_grid_report", "grid_figure", "MAX_VERDICT_LINES"]
 
 _STYLES = ("-", "--", ":", "-.")
 _MARKERS = ("o", "s", "^", "D", "v", "P", "X", "*")
+#: At most this many exposure verdict lines, one per level combination and variant;
+#: beyond, one per level of the first factor and variant (the worst over the others).
+MAX_VERDICT_LINES = 40
 
 
 def _numeric_metrics(frame: pd.DataFrame, exclude: set[str]) -> list[str]:
     out = []
     for c in frame.columns:
-        if c in exclude or c in META_COLUMNS:
+        if c in exclude or c in META_COLUMNS or str(c).startswith("_"):
             continue
         col = frame[c]
         if pd.api.types.is_bool_dtype(col):
@@ -63,17 +89,43 @@ def _fmt_level(v: Any) -> str:
     return str(v)
 
 
-def _plot_grid(
+def _level_text(column: str, value: Any) -> str:
+    """A level in words with its unit: ``"1300 bpm"``, ``"4-DOF ISO 10068"``."""
+    if str(column).startswith("group."):
+        return variant_label(column, value)
+    return fmt_value(value, column_info(column).unit)
+
+
+def _combo_text(columns: Sequence[str], combo: Sequence[Any]) -> str:
+    return ", ".join(f"{short_label(c)} = {_level_text(c, v)}"
+                     for c, v in zip(columns, combo, strict=True))
+
+
+def _variant_names(vcols: Sequence[str], key: tuple) -> str:
+    return ", ".join(variant_label(c, v) for c, v in zip(vcols, key, strict=True))
+
+
+def grid_figure(
     data: pd.DataFrame,
     metric: str,
     factor: str,
-    others: list[str],
-    variant: str | None,
-    mode: str,
-    path: Path,
-) -> Path:
+    others: Sequence[str] = (),
+    variant: str | Sequence[str] | None = None,
+    mode: str = "lines",
+):
+    """``metric`` against ``factor``: one colour per variant (the options of the
+    ``variant`` column(s), in words), per combination of ``others`` a line (``mode
+    ="lines"``) or the mean with a min–max band (``"band"``); runs in a weak regime
+    marked by regime. ``data`` holds the plotted rows. Returns the figure."""
     plt = pyplot()
-    fig, ax = plt.subplots(figsize=(7.5, 4.8))
+    vcols = [variant] if isinstance(variant, str) else list(variant or [])
+    others = list(others)
+    data = data.copy()
+    if vcols:
+        data["_variant"] = list(
+            data[vcols].astype(object).where(data[vcols].notna(), "none").itertuples(
+                index=False, name=None))
+    fig, ax = plt.subplots(figsize=(8.0, 5.0))
     numeric = _is_numeric_axis(data[factor])
     if numeric:
         levels = sorted(data[factor].unique())
@@ -81,14 +133,14 @@ def _plot_grid(
     else:
         levels = list(dict.fromkeys(data[factor]))
         xmap = {v: i for i, v in enumerate(levels)}
-    variants = list(dict.fromkeys(data["_variant"])) if variant else [None]
+    variants = list(dict.fromkeys(data["_variant"])) if vcols else [None]
     combos = (
         list(data[others].drop_duplicates().itertuples(index=False, name=None)) if others else [()]
     )
     for vi, var in enumerate(variants):
         color = f"C{vi % 10}"
         sub = data if var is None else data[data["_variant"] == var]
-        vlabel = "" if var is None else f"{variant}={var}"
+        vlabel = "" if var is None else _variant_names(vcols, var)
         if mode == "lines":
             for ci, combo in enumerate(combos):
                 sel = sub
@@ -98,10 +150,8 @@ def _plot_grid(
                     continue
                 g = sel.groupby(factor, sort=True)[metric].mean()
                 x = g.index.to_numpy() if numeric else [xmap[v] for v in g.index]
-                clabel = ", ".join(
-                    f"{c}={_fmt_level(v)}" for c, v in zip(others, combo, strict=True)
-                )
-                label = ", ".join(s for s in (vlabel, clabel) if s) or metric
+                clabel = _combo_text(others, combo) if others else ""
+                label = ", ".join(s for s in (vlabel, clabel) if s) or short_label(metric)
                 ax.plot(
                     x,
                     g.to_numpy(),
@@ -114,29 +164,93 @@ def _plot_grid(
         else:
             g = sub.groupby(factor, sort=True)[metric].agg(["mean", "min", "max"])
             x = g.index.to_numpy() if numeric else [xmap[v] for v in g.index]
-            label = (vlabel + " " if vlabel else "") + "(mean over other factors)"
+            label = (vlabel + " " if vlabel else "") + "(mean over the other factors)"
             ax.plot(x, g["mean"], "o-", color=color, ms=4, label=label.strip())
             ax.fill_between(x, g["min"], g["max"], color=color, alpha=0.18, lw=0)
+    if "status" in data.columns:
+        weak = data[data["status"].astype(object).eq("weak-regime")]
+        regimes = (weak["regime"].astype(object).fillna("weak regime") if "regime" in weak
+                   else pd.Series("weak regime", index=weak.index))
+        order = [k for k in REGIME_STYLE if k in set(regimes)] + sorted(
+            set(regimes) - set(REGIME_STYLE))
+        for k in order:
+            sel = weak[regimes == k]
+            colour, marker, name = regime_style(k)
+            x = sel[factor].to_numpy() if numeric else [xmap[v] for v in sel[factor]]
+            hollow = marker in ("o", "s", "^", "v", "D")
+            ax.scatter(x, sel[metric], marker=marker, s=60, linewidths=1.5, zorder=4,
+                       c="none" if hollow else colour, edgecolors=colour,
+                       label=f"{name} regime ({len(sel)} runs)")
     if numeric:
         vals = np.asarray(levels, dtype=float)
         if len(vals) > 2 and np.all(vals > 0) and vals.max() / vals.min() >= 100:
             ax.set_xscale("log")
     else:
-        ax.set_xticks(range(len(levels)), [str(v) for v in levels], rotation=30, ha="right")
-    ax.set_xlabel(factor)
-    ax.set_ylabel(metric)
-    title = f"{metric} vs {factor}"
+        ax.set_xticks(range(len(levels)), [_level_text(factor, v) for v in levels],
+                      rotation=30, ha="right")
+    ax.set_xlabel(column_label(factor))
+    ax.set_ylabel(column_label(metric))
+    title = f"{column_label(metric)} against {short_label(factor)}"
     if others and mode == "band":
-        title += " (band: min–max over " + ", ".join(others) + ")"
+        title += "\n(band: min–max over " + ", ".join(short_label(o) for o in others) + ")"
     ax.set_title(title, fontsize=10)
     ax.grid(True, which="both", alpha=0.3)
     handles, _ = ax.get_legend_handles_labels()
-    if handles and (len(handles) > 1 or variant or others):
+    if handles and (len(handles) > 1 or vcols or others):
         if len(handles) > 4:
             ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
         else:
             ax.legend(fontsize=7, loc="best")
-    return save_figure(fig, path)
+    return fig
+
+
+def _reading_guide() -> list[str]:
+    return [
+        "**How to read this report.** Each plot shows one metric against one swept factor, "
+        "with its unit on both axes: one colour per variant (hand-arm model, glove, ...), and "
+        "when several factors were swept, one line style per combination of the others (or "
+        "their mean with a min–max band). Runs that did not reach the working cycle are "
+        "drawn on top with their regime's marker (see the legend): their metrics are real "
+        "but describe a tool that is not chipping normally. Failed runs have no metrics; "
+        "they are counted in the header and left out. The tables give the plotted values; "
+        "the exposure section compares the daily exposure A(8) with the EU action and limit "
+        "values, one verdict line per level and variant.",
+        "",
+        regime_guide(),
+    ]
+
+
+def _verdict_lines(
+    data: pd.DataFrame, factors: Sequence[str], vcols: Sequence[str]
+) -> list[str]:
+    """One exposure verdict line per level combination and variant (or per level of the
+    first factor and variant, the worst run over the others, when there are too many)."""
+    ex = exposure_rows(data)
+    if ex is None or ex.empty:
+        return []
+    rows = data.loc[ex.index]
+    keys = list(factors) + list(vcols)
+    n_groups = len(rows[keys].drop_duplicates())
+    worst = n_groups > MAX_VERDICT_LINES
+    if worst:
+        keys = [factors[0], *vcols]
+    lines = ["", "Verdict per level and variant" + (
+        f" (worst run over the other factors; {n_groups} combinations are too many to list):"
+        if worst else ":"), ""]
+    grouped = rows.groupby(keys, sort=True, dropna=False)
+    for key, g in grouped:
+        key = key if isinstance(key, tuple) else (key,)
+        e = ex.loc[g.index].sort_values("a8", kind="stable")
+        pick = e.iloc[-1] if worst else e.iloc[(len(e) - 1) // 2]
+        where = _combo_text(keys[: len(keys) - len(vcols)], key[: len(keys) - len(vcols)])
+        if vcols:
+            where += " · " + _variant_names(vcols, tuple(key[len(keys) - len(vcols):]))
+        regime = data.loc[pick.name, "regime"] if "regime" in data.columns else None
+        note = ""
+        if isinstance(regime, str) and regime != "working":
+            note = f" ({regime_style(regime)[2]} regime)"
+        lines.append(f"- {where}: {pick['line']}{note}")
+    return lines
 
 
 def write_grid_report(
@@ -145,7 +259,7 @@ def write_grid_report(
     *,
     factors: Sequence[str],
     metrics: Sequence[str] | None,
-    variant: str | None = None,
+    variant: str | Sequence[str] | None = None,
     title: str = "Grid study",
     study_id: str = "",
     others: str = "auto",
@@ -155,10 +269,12 @@ def write_grid_report(
     """Line plots of each metric against each swept factor, one colour per variant.
 
     ``frame`` has one row per run: the swept values in the ``factors`` columns (e.g.
-    ``"cfg.tool.speed_bpm"``), the metrics, optionally a ``variant`` column to group
-    lines by (e.g. ``"group.hav"``) and a ``status`` column (rows whose status is not
-    ``"ok"`` are failed runs and are skipped and counted; NaN/inf metric values are
-    skipped per metric and counted too). ``metrics=None`` takes every numeric column.
+    ``"cfg.tool.speed_bpm"``; an option column such as ``"group.hav"`` is a categorical
+    axis), the metrics, optionally ``variant`` column(s) to group lines by (e.g.
+    ``"group.hav"`` or ``["group.hav", "group.glove"]``), a ``status`` column (rows
+    whose status is not ``"ok"`` or ``"weak-regime"`` are failed runs and are skipped
+    and counted; NaN/inf metric values are skipped per metric and counted too) and
+    ``regime`` / ``orbit`` columns. ``metrics=None`` takes every numeric column.
 
     With more than one swept factor the others are shown per ``others``: ``"lines"``
     (one line per combination of the other factors), ``"band"`` (mean over them with a
@@ -183,14 +299,15 @@ def write_grid_report(
             )
     if len(set(factors)) != len(factors):
         raise ValueError(f"factors: duplicate column in {factors}")
-    if variant is not None:
-        if variant not in frame.columns:
+    vcols = [variant] if isinstance(variant, str) else list(variant or [])
+    for v in vcols:
+        if v not in frame.columns:
             raise ValueError(
-                f"unknown variant column {variant!r} in grid report: columns are {', '.join(cols)}"
+                f"unknown variant column {v!r} in grid report: columns are {', '.join(cols)}"
             )
-        if variant in factors:
-            raise ValueError(f"variant column {variant!r} is also a swept factor")
-    available = _numeric_metrics(frame, set(factors) | ({variant} if variant else set()))
+        if v in factors:
+            raise ValueError(f"variant column {v!r} is also a swept factor")
+    available = _numeric_metrics(frame, set(factors) | set(vcols))
     metrics = select_rows(metrics, available)
 
     out = Path(out_dir)
@@ -208,16 +325,17 @@ def write_grid_report(
     n_failed = int(failed_mask.sum())
     n_weak = int((data["status"] == "weak-regime").sum()) if "status" in data.columns else 0
     data = data[~failed_mask]
-    data["_variant"] = (
-        data[variant].astype(object).where(data[variant].notna(), "(none)") if variant else None
-    )
+    if vcols:
+        data["_variant"] = list(
+            data[vcols].astype(object).where(data[vcols].notna(), "none").itertuples(
+                index=False, name=None))
     for m in metrics:
         data[m] = pd.to_numeric(data[m], errors="coerce").astype(float)
 
     fslug = unique_slugs(factors)
     mslug = unique_slugs(metrics)
     summary = []
-    lines = [f"# {title}", ""]
+    lines = [f"# {title}", "", *_reading_guide(), ""]
     head = [
         ("study", f"`{study_id}`" if study_id else "—"),
         ("runs", str(n_total)),
@@ -230,9 +348,9 @@ def write_grid_report(
                 else ""
             ),
         ),
-        ("runs in weak regimes (plotted)", str(n_weak)),
-        ("swept factors", ", ".join(f"`{f}`" for f in factors)),
-        ("variant", f"`{variant}`" if variant else "—"),
+        ("runs in weak regimes (plotted, marked)", str(n_weak)),
+        ("swept factors", ", ".join(named(f) for f in factors)),
+        ("variant", ", ".join(named(v) for v in vcols) if vcols else "—"),
     ]
     lines += md_table(("", ""), head)
     lines.append("")
@@ -242,13 +360,14 @@ def write_grid_report(
             if _is_numeric_axis(frame[f])
             else list(dict.fromkeys(frame[f].dropna()))
         )
-        shown = ", ".join(_fmt_level(v) for v in lv[:12]) + (" …" if len(lv) > 12 else "")
-        lines.append(f"- `{f}`: {len(lv)} levels ({shown})")
-    if variant:
-        vs = list(
-            dict.fromkeys(frame[variant].astype(object).where(frame[variant].notna(), "(none)"))
-        )
-        lines.append(f"- `{variant}` (variants): " + ", ".join(f"`{v}`" for v in vs))
+        shown = ", ".join(_level_text(f, v) if not _is_numeric_axis(frame[f]) else _fmt_level(v)
+                          for v in lv[:12]) + (" …" if len(lv) > 12 else "")
+        lines.append(f"- {named(f)}: {len(lv)} levels ({shown})")
+    for v in vcols:
+        vs = list(dict.fromkeys(frame[v].astype(object).where(frame[v].notna(), "none")))
+        lines.append(f"- variants of {named(v)}: "
+                     + ", ".join(f"{variant_label(v, x)} (`{x}`)" if variant_label(v, x) != str(x)
+                                 else f"`{x}`" for x in vs))
     if len(factors) > 1:
         lines += [
             "",
@@ -256,14 +375,31 @@ def write_grid_report(
             f"{max_lines} combinations, else the mean over them with a min–max band "
             f"(mode: {others}).",
         ]
-    extra = list(extra_lines)
-    if extra:
-        lines += ["", *extra]
+    for line in extra_lines:  # each its own paragraph
+        lines += ["", line]
+    if "regime" in frame.columns or "orbit" in frame.columns:
+        lines += ["", "## Regimes", "", "The regime and orbit label of every run (failed runs "
+                  "have none):", *regime_share_lines(frame)]
+    if vcols:
+        keys = frame[vcols].astype(object).where(frame[vcols].notna(), "none")
+        groups = [("all runs", pd.Series(True, index=frame.index))]
+        for combo in dict.fromkeys(keys.itertuples(index=False, name=None)):
+            mask = (keys == pd.Series(combo, index=vcols)).all(axis=1)
+            groups.append((_variant_names(vcols, combo), mask))
+        ex_lines = exposure_lines(frame, groups)
+    else:
+        ex_lines = exposure_lines(frame)
+    if ex_lines:
+        lines += ex_lines + _verdict_lines(data, factors, vcols)
 
     for m in metrics:
         ok = data[np.isfinite(data[m].to_numpy(dtype=float))]
         n_bad = len(data) - len(ok)
-        lines += ["", f"## {m}", ""]
+        mlabel = column_label(m)
+        lines += ["", f"## {mlabel}", ""]
+        if mlabel != m:
+            desc = column_info(m).description
+            lines += [f"`{m}`" + (f": {desc}." if desc else ""), ""]
         lines.append(
             f"{len(ok)} runs plotted"
             + (f"; {n_bad} successful run(s) with NaN/inf `{m}` skipped" if n_bad else "")
@@ -282,8 +418,9 @@ def write_grid_report(
                 mode = "lines" if n_combos <= max_lines else "band"
             if not rest:
                 mode = "lines"
-            p = _plot_grid(ok, m, f, rest, variant, mode, out / f"grid_{mslug[m]}__{fslug[f]}.png")
-            lines += ["", f"### {m} vs {f}", ""]
+            fig = grid_figure(ok, m, f, rest, vcols or None, mode)
+            p = save_figure(fig, out / f"grid_{mslug[m]}__{fslug[f]}.png")
+            lines += ["", f"### {mlabel} against {short_label(f)}", ""]
             if rest:
                 how = (
                     "one line per combination of "
@@ -292,20 +429,20 @@ def write_grid_report(
                 )
                 lines.append(
                     f"Plot: {how}"
-                    + ", ".join(f"`{g}`" for g in rest)
+                    + ", ".join(named(g) for g in rest)
                     + f" ({n_combos} combinations)."
                 )
                 lines.append("")
-            lines.append(f"![{m} vs {f}]({p.name})")
-            groups = ok.groupby([f, "_variant"] if variant else [f], sort=True)[m]
-            agg = groups.agg(["count", "mean", "min", "max"]).reset_index()
+            lines.append(f"![{md(mlabel)} against {md(short_label(f))}]({p.name})")
+            groups_ = ok.groupby([f, "_variant"] if vcols else [f], sort=True)[m]
+            agg = groups_.agg(["count", "mean", "min", "max"]).reset_index()
             for _, row in agg.iterrows():
                 summary.append(
                     {
                         "metric": m,
                         "factor": f,
                         "level": row[f],
-                        "variant": row["_variant"] if variant else None,
+                        "variant": "+".join(map(str, row["_variant"])) if vcols else None,
                         "n": int(row["count"]),
                         "mean": row["mean"],
                         "min": row["min"],
@@ -314,20 +451,24 @@ def write_grid_report(
                 )
             piv = (
                 agg.pivot(index=f, columns="_variant", values="mean")
-                if variant
+                if vcols
                 else agg.set_index(f)[["mean"]].rename(columns={"mean": m})
             )
             if len(piv) <= 25 and len(piv.columns) <= 8:
-                what = "mean over the other factors" if rest else "value (mean of repeats)"
+                what = "mean over the other factors" if rest else "mean of repeats"
                 lines += [
                     "",
-                    f"Table: {m} ({what}) by `{f}`" + (" and variant" if variant else "") + ":",
+                    f"Table: {mlabel} by {short_label(f)}"
+                    + (" and variant" if vcols else "") + f" ({what}):",
                     "",
                 ]
+                header = [column_label(f), *(
+                    [_variant_names(vcols, c) for c in piv.columns] if vcols else [mlabel])]
                 lines += md_table(
-                    [f, *[str(c) for c in piv.columns]],
+                    header,
                     [
-                        [_fmt_level(ix), *[fmt_g(v) for v in r]]
+                        [_level_text(f, ix) if not _is_numeric_axis(ok[f]) else _fmt_level(ix),
+                         *[fmt_g(v) for v in r]]
                         for ix, r in zip(piv.index, piv.to_numpy(), strict=True)
                     ],
                 )

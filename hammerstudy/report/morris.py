@@ -1,8 +1,10 @@
 """Markdown + PNG report of a Morris screening: :func:`write_morris_report`.
 
-A ``mu*``-ranked table (``mu*`` ± CI, ``mu``, ``sigma``, ``sigma/mu*``) per metric,
-``morris_<metric>.png`` (``mu*`` bars with CI, and the ``sigma`` vs ``mu*`` plane)
-and ``morris_indices.csv``.
+A "how to read this report" paragraph, the header and the factors (words, symbols,
+units, ranges); with the design's rows (``frame``) the regime map and the exposure
+section; per metric a ``mu*``-ranked table (``mu*`` ± CI, ``mu``, ``sigma`` in the
+metric's unit, ``sigma/mu*``), ``morris_<metric>.png`` (``mu*`` bars with CI, and the
+``sigma`` vs ``mu*`` plane) and ``morris_indices.csv``.
 """
 
 from __future__ import annotations
@@ -15,44 +17,95 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from ..sim.catalogue import metric_info
 from .common import (
+    column_info,
+    column_label,
+    design_clusters,
+    exposure_lines,
     factor_info,
     factor_lines,
     finite,
     fmt_g,
     fmt_num,
+    md,
     md_table,
     pyplot,
+    regime_guide,
+    regime_map_lines,
     save_figure,
     select_rows,
     unique_slugs,
 )
 
-__all__ = ["write_morris_report"]
+__all__ = ["write_morris_report", "morris_figure"]
 
 
-def _plot_morris(df: pd.DataFrame, metric: str, path: Path) -> Path:
+def _unit_suffix(metric: str) -> str:
+    unit = metric_info(metric).unit
+    return f" [{unit}]" if unit else ""
+
+
+def morris_figure(df: pd.DataFrame, metric: str, *, units: Mapping[str, str] | None = None):
+    """``mu*`` bars with CI per factor (ranked, error bars cut at 0 since ``mu* >= 0``),
+    and the ``sigma`` against ``mu*`` plane with each factor marked by its rank, both in
+    the metric's unit; returns the figure."""
     plt = pyplot()
+    units = dict(units or {})
     t = df.sort_values("mu_star", ascending=True, kind="stable")
-    names = [str(n) for n in t.index]
-    y = np.arange(len(names))
-    fig, (ax, ax2) = plt.subplots(1, 2, figsize=(11, 1.5 + 0.5 * len(names)))
-    ax.barh(y, t["mu_star"], xerr=t["mu_star_conf"].abs(), capsize=3, color="tab:blue")
+    n = len(t)
+    ranks = list(range(n, 0, -1))
+    names = [f"{k}. {column_label(str(f), units.get(str(f)))}" for k, f in zip(ranks, t.index,
+                                                                               strict=True)]
+    y = np.arange(n)
+    u = _unit_suffix(metric)
+    label = metric_info(metric).label
+    fig, (ax, ax2) = plt.subplots(1, 2, figsize=(13, 1.8 + 0.5 * n))
+    mu = t["mu_star"].to_numpy(dtype=float)
+    conf = np.nan_to_num(t["mu_star_conf"].abs().to_numpy(dtype=float))
+    err = np.vstack([np.minimum(conf, np.maximum(mu, 0.0)), conf])
+    ax.barh(y, mu, xerr=err, capsize=3, color="tab:blue")
+    ax.set_xlim(left=0.0)
     ax.set_yticks(y, names)
-    ax.set_xlabel("mu* (error bars: bootstrap CI)")
-    ax.set_title(f"{metric}: Morris mu*")
+    ax.set_xlabel(f"mu* of {label}{u} (mean |elementary effect|; error bars: bootstrap CI, "
+                  "cut at 0)")
+    ax.set_title(f"{column_label(metric)}: Morris mu*", fontsize=10)
     ax.grid(True, axis="x", alpha=0.3)
     ax2.scatter(t["mu_star"], t["sigma"], color="tab:orange")
-    for n, xv, yv in zip(names, t["mu_star"], t["sigma"], strict=True):
-        ax2.annotate(n, (xv, yv), fontsize=8, xytext=(3, 3), textcoords="offset points")
-    lim = max(float(np.nanmax(t["mu_star"])) if len(t) else 1.0, 1e-12)
+    for k, xv, yv in zip(ranks, t["mu_star"], t["sigma"], strict=True):
+        ax2.annotate(str(k), (xv, yv), fontsize=8, xytext=(3, 3), textcoords="offset points")
+    lim = max(float(np.nanmax(t["mu_star"])) if n else 1.0, 1e-12)
     ax2.plot([0, lim], [0, lim], "k:", lw=0.8, label="sigma = mu*")
-    ax2.set_xlabel("mu*")
-    ax2.set_ylabel("sigma")
-    ax2.set_title("nonlinearity / interaction (sigma) vs effect (mu*)")
+    ax2.set_xlabel(f"mu*{u}")
+    ax2.set_ylabel(f"sigma{u} (spread of the elementary effects)")
+    ax2.set_title("nonlinearity / interaction (sigma) against effect (mu*); numbers: rank",
+                  fontsize=10)
     ax2.grid(True, alpha=0.3)
     ax2.legend(fontsize=8)
-    return save_figure(fig, path)
+    return fig
+
+
+def reading_guide(has_frame: bool, levels: int | None) -> list[str]:
+    p = levels or 4
+    delta = p / (2 * (p - 1))
+    text = (
+        "**How to read this report.** A Morris screening moves one factor at a time along "
+        "random trajectories through the design space. An *elementary effect* is the change "
+        f"of the metric for a step of Δ = p / (2 (p − 1)) = {delta:.3g} of a factor's range "
+        f"(p = {p} levels), divided by Δ, so it is in the metric's unit per whole range of "
+        "the factor. **mu*** (mean of their absolute values) ranks the factors by influence; "
+        "**mu** (mean with sign) says the direction when |mu| ≈ mu*; **sigma** (their "
+        "spread) is large when the effect depends on where the other factors are: "
+        "**sigma/mu* ≳ 1** marks a nonlinear or interacting factor. ± is the half-width of "
+        "the bootstrap confidence interval; *CI includes 0*: not distinguishable from no "
+        "effect at this number of trajectories. Morris ranks factors cheaply; it does not "
+        "split the variance (use a Sobol' study for that)."
+    )
+    if has_frame:
+        text += (" The **regime map** shows which runs did not reach the working cycle and "
+                 "which factors decide that; the **exposure** section gives the daily "
+                 "exposure A(8) against the EU action and limit values.")
+    return [text, "", regime_guide()] if has_frame else [text]
 
 
 def write_morris_report(
@@ -69,12 +122,15 @@ def write_morris_report(
     factors: Iterable[Any] | None = None,
     extra_lines: Iterable[str] = (),
     metrics: Sequence[str] | None = None,
+    frame: pd.DataFrame | None = None,
 ) -> Path:
     """Write ``report.md``, ``morris_<metric>.png`` and ``morris_indices.csv``.
 
     ``results`` is the output of :func:`~hammerstudy.study.sensitivity.analyze_morris`
     (frames indexed by factor with ``mu, mu_star, sigma, mu_star_conf``; imputation
-    recorded in ``df.attrs``). Returns the path of ``report.md``.
+    recorded in ``df.attrs``). ``frame`` (the design's rows, as for
+    :func:`~hammerstudy.report.sobol.write_sobol_report`) adds the regime map and the
+    exposure section. Returns the path of ``report.md``.
     """
     if not results:
         raise ValueError("write_morris_report: no results to report")
@@ -84,20 +140,25 @@ def write_morris_report(
         missing = need - set(results[m].columns)
         if missing:
             raise ValueError(f"results[{m!r}]: missing column(s) {sorted(missing)}")
+    if frame is not None and not isinstance(frame, pd.DataFrame):
+        raise ValueError(f"frame: expected a pandas DataFrame, got {type(frame).__name__}")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     slugs = unique_slugs(names)
+    finfo = factor_info(factors)
+    units = {d["name"]: d["units"] for d in finfo if d.get("units")}
 
     recs = []
     for m in names:
         df = results[m].sort_values("mu_star", ascending=False, kind="stable")
         for fac, row in df.iterrows():
-            recs.append({"metric": m, "factor": fac, **{k: float(row[k]) for k in sorted(need)}})
-    pd.DataFrame(recs, columns=["metric", "factor", *sorted(need)]).to_csv(
+            recs.append({"metric": m, "factor": fac, **{k: float(row[k]) for k in sorted(need)},
+                         "factor_label": column_label(fac, units.get(fac))})
+    pd.DataFrame(recs, columns=["metric", "factor", *sorted(need), "factor_label"]).to_csv(
         out / "morris_indices.csv", index=False
     )
 
-    lines = [f"# {title}", ""]
+    lines = [f"# {title}", "", *reading_guide(frame is not None, levels), ""]
     head = [
         ("study", f"`{study_id}`" if study_id else "—"),
         ("method", "Morris (1991) elementary effects, mu* of Campolongo et al. (2007)"),
@@ -107,6 +168,9 @@ def write_morris_report(
         ("runs", str(n_runs) if n_runs is not None else "not recorded"),
         ("failed runs", str(n_failed)),
     ]
+    if frame is not None and "status" in frame.columns:
+        weak = int(frame["status"].astype(object).eq("weak-regime").sum())
+        head.append(("runs in weak regimes (kept in the analysis)", str(weak)))
     lines += md_table(("", ""), head)
     imputed = [(m, results[m].attrs) for m in names if results[m].attrs.get("imputed")]
     lines.append("")
@@ -115,42 +179,59 @@ def write_morris_report(
         lines.append("")
         for m, attrs in imputed:
             for note in attrs.get("notes") or [f"{attrs.get('n_failed')} rows imputed"]:
-                lines.append(f"- `{m}`: {note}")
+                lines.append(f"- {column_label(m)} (`{m}`): {note}")
     else:
         lines.append("Imputation: none (every analysed run succeeded).")
-    lines += factor_lines(factor_info(factors))
-    extra = list(extra_lines)
-    if extra:
-        lines += ["", *extra]
+    lines += factor_lines(finfo)
+    for line in extra_lines:  # each its own paragraph
+        lines += ["", line]
+    if frame is not None:
+        factor_names = [d["name"] for d in finfo] or list(results[names[0]].index)
+        clusters = design_clusters(frame, len(factor_names) + 1)
+        lines += regime_map_lines(out, frame, factor_names, units=units, clusters=clusters,
+                                  seed=seed, blocks="trajectories")
+        lines += exposure_lines(frame)
 
     for m in names:
         df = results[m].sort_values("mu_star", ascending=False, kind="stable")
-        lines += ["", f"## {m}", ""]
+        info = metric_info(m)
+        heading = column_label(m)
+        u = _unit_suffix(m)
+        lines += ["", f"## {heading}", ""]
+        if heading != m or info.description:
+            lines += [f"`{m}`" + (f": {info.description}." if info.description else ""), ""]
         rows = []
         for rank, (fac, row) in enumerate(df.iterrows(), start=1):
             ratio = row["sigma"] / row["mu_star"] if row["mu_star"] > 0 else math.nan
             ci0 = finite(row["mu_star_conf"]) and row["mu_star"] - abs(row["mu_star_conf"]) <= 0
+            flag = "CI includes 0" if ci0 else ""
+            if finite(ratio) and ratio >= 1 and not ci0:
+                flag = "nonlinear / interacting"
             rows.append(
                 (
                     rank,
+                    column_label(fac, units.get(fac)),
                     f"`{fac}`",
                     f"{fmt_g(row['mu_star'])} ± {fmt_g(row['mu_star_conf'])}",
                     fmt_g(row["mu"]),
                     fmt_g(row["sigma"]),
                     fmt_num(ratio, 2),
-                    "CI includes 0" if ci0 else "",
+                    flag,
                 )
             )
-        lines += md_table(("rank", "factor", "mu* ± CI", "mu", "sigma", "sigma/mu*", "flag"), rows)
+        lines += md_table(("rank", "factor", "key", f"mu* ± CI{u}", f"mu{u}", f"sigma{u}",
+                           "sigma/mu*", "flag"), rows)
         if len(df):
+            top = df.index[0]
             lines += [
                 "",
-                f"most influential (screening): `{df.index[0]}` "
-                f"(mu* = {fmt_g(df['mu_star'].iloc[0])}); sigma/mu* ≳ 1 means a "
-                "nonlinear or interacting effect.",
+                f"most influential (screening): {column_info(top, units.get(top)).name} "
+                f"(`{top}`, mu* = {fmt_g(df['mu_star'].iloc[0])}"
+                f"{' ' + info.unit if info.unit else ''}); sigma/mu* ≳ 1 means a nonlinear "
+                "or interacting effect.",
             ]
-        p = _plot_morris(df, m, out / f"morris_{slugs[m]}.png")
-        lines += ["", f"![{m}: Morris]({p.name})"]
+        p = save_figure(morris_figure(df, m, units=units), out / f"morris_{slugs[m]}.png")
+        lines += ["", f"![{md(heading)}: Morris]({p.name})"]
     lines += ["", "Data: `morris_indices.csv`."]
     path = out / "report.md"
     path.write_text("\n".join(lines) + "\n", encoding="utf-8")

@@ -32,6 +32,8 @@ from ..models.hand_arm import (
     build_hand_arm,
     hand_arm_kind,
 )
+from ..models.handle import HANDLE_FIELDS, mount_handle
+from ..models.validation import field_types, quantities
 from .settings import SimulationSettings
 
 __all__ = ["Case", "GROUPS", "config_hash"]
@@ -48,6 +50,13 @@ GROUPS = {
 #: Groups a continuation start keeps from the case (the hand, the glove, the solver and
 #: the exposure); the tool and the workpiece are what it moves away from.
 _REFERENCE_KEEPS = ("hav", "glove", "sim", "exposure")
+#: ... and the handle: it belongs to the hand's side and sets the number of states.
+_REFERENCE_KEEPS_TOOL = tuple(f"tool.{name}" for name in HANDLE_FIELDS)
+
+
+def with_handle_of(tool: ToolParameters, source: ToolParameters) -> ToolParameters:
+    """``tool`` with the handle fields of ``source`` (a continuation reference)."""
+    return dataclasses.replace(tool, **{n: getattr(source, n) for n in HANDLE_FIELDS})
 
 
 def config_hash(model_config: Mapping) -> str:
@@ -102,11 +111,16 @@ class Case:
     def hand(self) -> HandArmModel:
         """The assembled linear hand-arm model (with the glove, if any)."""
         try:
-            return build_hand_arm(self.hand_arm, self.glove)
+            model = build_hand_arm(self.hand_arm, self.glove)
         except ValueError as error:
             text = str(error)
             raise ValueError(text if text.startswith(("hav.", "glove.")) else f"hav.{text}") \
                 from None
+        if self.tool.handle_mass_kg > 0.0:
+            model = mount_handle(model, self.tool.handle_mass_kg,
+                                 self.tool.handle_stiffness_n_per_m,
+                                 self.tool.handle_damping_ns_per_m)
+        return model
 
     def model_config(self) -> dict:
         """The values of every parameter group as a nested dict (what the run id hashes)."""
@@ -130,6 +144,26 @@ class Case:
         """The value of a dotted parameter key, e.g. ``case.value("tool.speed_bpm")``."""
         target, name = self._target(key)
         return getattr(target, name)
+
+    def field_type(self, key: str) -> Any:
+        """The declared type of the parameter ``key`` (``float``, ``int``, ``bool``, ...)."""
+        target, name = self._target(key)
+        return field_types(type(target))[name]
+
+    def numeric(self, key: str) -> float:
+        """The value of the numeric (``float`` or ``int``) parameter ``key``; a
+        ValueError for an unknown or non-numeric one."""
+        value = self.value(key)
+        kind = self.field_type(key)
+        if kind not in (float, int):
+            raise ValueError(f"{key} is not a numeric parameter (it is "
+                             f"{getattr(kind, '__name__', kind)})")
+        return float(value)
+
+    def quantity(self, key: str):
+        """The declaration (:class:`~hammerstudy.models.validation.Quantity`) of ``key``."""
+        target, name = self._target(key)
+        return quantities(type(target))[name]
 
     def _target(self, key: str) -> tuple[Any, str]:
         group, _, name = key.partition(".")
@@ -160,6 +194,7 @@ class Case:
                     for group, fields in changes.items()}
         reference = self.reference
         if reference is not None:
-            keep = {k: v for k, v in values.items() if k.partition(".")[0] in _REFERENCE_KEEPS}
+            keep = {k: v for k, v in values.items() if k.partition(".")[0] in _REFERENCE_KEEPS
+                    or k in _REFERENCE_KEEPS_TOOL}
             reference = reference.with_values(keep)
         return dataclasses.replace(self, **replaced, reference=reference)

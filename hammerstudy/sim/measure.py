@@ -26,6 +26,7 @@ from scipy import fft as scipy_fft
 from ..kernel.hammer import N_TOOL_STATES, A, Counter, Peak, Record, S
 from ..metrics import rms, weighted_rms
 from ..models.hand_arm import HandArmModel
+from ..models.handle import HANDLE_SEGMENT
 
 __all__ = ["measure", "REGIMES", "SEGMENT_METRICS", "blow_onsets", "cycle_spread"]
 
@@ -78,7 +79,11 @@ def measure(
     fs = per_rev / revolution_s
     counters, peaks = record.counters, record.peaks
     bit_acc = dy[:, S.V_BIT]
-    handle_acc = dy[:, S.V_BODY]
+    n_hand = len(hand.coordinate_names)
+    flexible = HANDLE_SEGMENT in hand.segment_index
+    # the handle accelerometer: on the body, or on a flexible handle's own mass
+    handle_acc = dy[:, N_TOOL_STATES + n_hand + hand.segment_index[HANDLE_SEGMENT]] \
+        if flexible else dy[:, S.V_BODY]
     pressure = y[:, S.PRESSURE]
     n_onsets = min(int(counters[Counter.STRIKER_BOLT_ONSETS]), record.onset_times.size)
     onset_times = record.onset_times[:n_onsets]
@@ -97,8 +102,12 @@ def measure(
     m["bit_acc_rms_m_s2"] = rms(bit_acc)
     m["handle_acc_rms_m_s2"] = rms(handle_acc)
     m["handle_acc_hw_rms_m_s2"] = weighted_rms(handle_acc, fs)
-    m["handle_acc_peak_down_m_s2"] = max(0.0, float(peaks[Peak.BODY_ACC_MAX]))
-    m["handle_acc_peak_up_m_s2"] = max(0.0, -float(peaks[Peak.BODY_ACC_MIN]))
+    if flexible:  # sampled: the integrator tracks the body's extremes only
+        m["handle_acc_peak_down_m_s2"] = max(0.0, float(handle_acc.max()))
+        m["handle_acc_peak_up_m_s2"] = max(0.0, -float(handle_acc.min()))
+    else:
+        m["handle_acc_peak_down_m_s2"] = max(0.0, float(peaks[Peak.BODY_ACC_MAX]))
+        m["handle_acc_peak_up_m_s2"] = max(0.0, -float(peaks[Peak.BODY_ACC_MIN]))
     m["cutting_force_peak_n"] = float(peaks[Peak.CUTTING_MAX])
     m["orifice_open_max"] = float(aux[:, A.ORIFICE_OPEN].max())
     # Blow energy: the striker's kinetic energy at the first contact of each blow
@@ -109,7 +118,6 @@ def measure(
     # Air in the upper chamber: rho A_UC x (constant over a sealed orbit)
     mass = y[:, S.DENSITY] * chamber_area_m2 * aux[:, A.CHAMBER_LENGTH]
     m["chamber_air_mass_mg"] = float(mass.mean()) * 1e6
-    n_hand = len(hand.coordinate_names)
     for segment, name in SEGMENT_METRICS.items():
         if segment in hand.segment_index:
             m[name] = rms(dy[:, N_TOOL_STATES + n_hand + hand.segment_index[segment]])

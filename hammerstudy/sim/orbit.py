@@ -30,11 +30,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..kernel.hammer import Record
-from .integrate import Integrator
+from .integrate import Integrator, SimulationError
 from .settings import SimulationSettings
 from .shooting import anderson, detect_period, dmd_multipliers, scaled_norm
 
-__all__ = ["SteadyState", "steady_state", "ORBITS", "same_attractor"]
+__all__ = ["SteadyState", "steady_state", "ORBITS", "same_attractor", "minimal_period"]
 
 ORBITS = ("periodic", "unstable", "quasi_periodic", "not_converged")
 
@@ -60,6 +60,8 @@ STALLED_STRETCHES = 5
 #: The measured period's own residual may exceed the shooting's by this factor (the
 #: map's noise at the integration tolerance) and still count as converged.
 RECHECK_SLACK = 3.0
+#: Integration failures of a shooting iterate that end only that attempt.
+EXTRAPOLATION_FAILURES = ("diverged", "step-underflow", "chattering")
 
 
 @dataclass
@@ -106,7 +108,7 @@ def _iterates(sections: np.ndarray, k: int, count: int) -> np.ndarray:
     return sections[rows]
 
 
-def _minimal_period(sections: np.ndarray, k: int, weights: np.ndarray, tol: float) -> int:
+def minimal_period(sections: np.ndarray, k: int, weights: np.ndarray, tol: float) -> int:
     """The smallest divisor d of k whose map already closes the orbit (``sections`` are
     the k + 1 sections of the measured period)."""
     for d in range(1, k):
@@ -200,8 +202,16 @@ def _shoot(integrator: Integrator, sections: np.ndarray, k: int,
     def G(x: np.ndarray) -> np.ndarray:
         return integrator.advance(x, k, "shooting")
 
-    fixed = anderson(G, sections[-1], weights, tol=tol, max_evaluations=ANDERSON_EVALUATIONS,
-                     depth=ANDERSON_DEPTH, seed=_seed(sections, k, ANDERSON_DEPTH))
+    try:
+        fixed = anderson(G, sections[-1], weights, tol=tol,
+                         max_evaluations=ANDERSON_EVALUATIONS, depth=ANDERSON_DEPTH,
+                         seed=_seed(sections, k, ANDERSON_DEPTH))
+    except SimulationError as error:
+        # an accelerated iterate is an extrapolation, not a state the tool reached: one
+        # that leaves the physical states fails this attempt, not the run
+        if error.kind not in EXTRAPOLATION_FAILURES:
+            raise
+        return (f"k={k}: an accelerated iterate failed ({error})", None)
     if not fixed.converged:
         return (f"k={k}: not converged ({fixed.evaluations} maps, residual "
                 f"{fixed.residual:.2g})", None)
@@ -222,7 +232,7 @@ def _measure_orbit(integrator: Integrator, state: np.ndarray, k: int,
     weights = integrator.weights(state)
     residual = scaled_norm(sections[-1] - sections[0], weights)
     tol = settings.orbit_tolerance
-    period = _minimal_period(sections, k, weights, RECHECK_SLACK * tol)
+    period = minimal_period(sections, k, weights, RECHECK_SLACK * tol)
     if period < k:
         record = integrator.sampled(state, period, "measurement")
         sections = sections[: period + 1]

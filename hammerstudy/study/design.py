@@ -59,6 +59,8 @@ __all__ = [
     "row_overrides",
     "sobol_block_size",
     "check_power_of_two",
+    "check_design_size",
+    "MAX_DESIGN_ROWS",
 ]
 
 Scale = Literal["linear", "log"]
@@ -229,9 +231,22 @@ def grid_design(
     for f, n in zip(factors, counts, strict=True):
         if isinstance(n, bool) or not isinstance(n, int | np.integer) or n < 1:
             raise ValueError(f"levels[{f.name!r}]: must be an integer >= 1, got {n!r}")
+    check_design_size(math.prod(int(n) for n in counts),
+                      f"a grid of {' x '.join(str(int(n)) for n in counts)} levels")
     axes = [[float(v) for v in f.levels(int(n))] for f, n in zip(factors, counts, strict=True)]
     names = [f.name for f in factors]
     return [dict(zip(names, combo, strict=True)) for combo in itertools.product(*axes)]
+
+
+#: The most rows a design may have (each row is held in memory as a dict).
+MAX_DESIGN_ROWS = 1_000_000
+
+
+def check_design_size(rows: int, what: str) -> None:
+    """A one-line ValueError when ``rows`` exceeds :data:`MAX_DESIGN_ROWS`."""
+    if rows > MAX_DESIGN_ROWS:
+        raise ValueError(f"{what} gives {rows:,} runs; a design holds at most "
+                         f"{MAX_DESIGN_ROWS:,}: use fewer levels or samples")
 
 
 def check_power_of_two(n: Any, field: str = "n") -> int:
@@ -269,6 +284,8 @@ def sobol_design(
 
     factors = _check_factors(factors)
     n = check_power_of_two(n, "n")
+    check_design_size(n * sobol_block_size(len(factors), calc_second_order),
+                      f"N = {n} base samples over {len(factors)} factors")
     if isinstance(seed, bool) or not isinstance(seed, int | np.integer):
         raise ValueError(f"seed must be an integer, got {seed!r}")
     problem = problem_from_factors(factors)

@@ -14,6 +14,7 @@ import hashlib
 import json
 import logging
 import os
+import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -24,7 +25,15 @@ import pandas as pd
 from .._version import __version__
 from ..sim.case import Case
 from ..sim.run import simulate_case
-from .design import Factor, grid_design, morris_design, row_overrides, sobol_design
+from .design import (
+    Factor,
+    check_design_size,
+    grid_design,
+    morris_design,
+    row_overrides,
+    sobol_block_size,
+    sobol_design,
+)
 from .runner import run_design
 from .settings import StudySettings
 from .store import SUCCESS_STATUSES, RunStore, record_failure, record_from_result
@@ -33,24 +42,41 @@ from .study_file import StudyFile, typed_row
 __all__ = [
     "DesignRun",
     "sample_design",
+    "check_size",
     "study_id_of",
     "run_design_study",
     "evaluate_row",
     "failure_summary",
     "one_per_sample",
     "FAULTS_ENV",
+    "StudyInterrupted",
 ]
 
 log = logging.getLogger("hammerstudy")
 
 #: Fault injection for testing failure isolation: ``HAMMERSTUDY_FAULTS="raise@2,
 #: diverge@7,crash@11"`` makes those sample indices raise, diverge (a crank radius
-#: that drives the piston into the striker) or kill their worker process.
+#: that drives the piston into the striker) or kill their worker process;
+#: ``slow@*`` makes every row take 0.1 s longer (to interrupt a study mid-way).
 FAULTS_ENV = "HAMMERSTUDY_FAULTS"
 
 #: Study settings that decide which runs a design holds; the others (workers, executor,
 #: progress, store, bootstrap) say how it is run or analysed and leave its id alone.
 DESIGN_FIELDS = ("kind", "design", "n", "second_order", "levels", "trajectories", "seed")
+
+
+class StudyInterrupted(KeyboardInterrupt):
+    """A design study stopped by Ctrl-C or SIGTERM after its workers were stopped and
+    the finished rows stored: ``stored`` of ``total`` runs are in ``root``."""
+
+    def __init__(self, stored: int, total: int, root: Path, signal_name: str) -> None:
+        super().__init__(f"{signal_name}: {stored} of {total} runs stored in {root}")
+        self.stored, self.total, self.root, self.signal_name = stored, total, root, \
+            signal_name
+
+    def line(self) -> str:
+        return (f"interrupted ({self.signal_name}): {self.stored} of {self.total} runs "
+                f"stored in {self.root}; run the same command to resume")
 
 
 @dataclass
@@ -72,7 +98,7 @@ class DesignRun:
 def _injected_fault(index: int) -> str | None:
     for item in os.environ.get(FAULTS_ENV, "").split(","):
         kind, _, at = item.partition("@")
-        if at.strip().isdigit() and int(at) == index:
+        if at.strip() == "*" or (at.strip().isdigit() and int(at) == index):
             return kind.strip()
     return None
 
@@ -92,6 +118,8 @@ def evaluate_row(
     fault = _injected_fault(index)
     if fault == "crash":
         os._exit(13)
+    if fault == "slow":
+        time.sleep(0.1)
     if fault == "diverge":
         values = {**values, "tool.crank_radius_m": 0.04}
     case = None
@@ -132,6 +160,23 @@ def _normalise(records: list[dict], study_id: str, group_choices: dict, override
     return out
 
 
+def check_size(settings: StudySettings, n_factors: int) -> int:
+    """The number of runs the design of ``settings`` will have over ``n_factors``
+    factors; a one-line ValueError naming the setting when it is too many."""
+    if settings.kind == "grid":
+        rows = settings.levels**n_factors
+        what = (f"study.levels = {settings.levels} with {n_factors} factors "
+                f"({settings.levels}^{n_factors})")
+    elif settings.kind == "sobol":
+        rows = settings.n * sobol_block_size(n_factors, settings.second_order)
+        what = f"study.n = {settings.n} with {n_factors} factors"
+    else:
+        rows = settings.trajectories * (n_factors + 1)
+        what = f"study.trajectories = {settings.trajectories} with {n_factors} factors"
+    check_design_size(rows, what)
+    return rows
+
+
 def sample_design(settings: StudySettings, factors: Sequence[Factor]):
     """``(problem, samples, rows)`` of the design ``settings.kind`` (``problem`` and
     ``samples`` are None for a grid)."""
@@ -147,10 +192,11 @@ def sample_design(settings: StudySettings, factors: Sequence[Factor]):
 
 
 def study_id_of(settings: StudySettings, study_file: StudyFile, case: Case,
-                base_overrides: Sequence[str]) -> str:
-    """``<kind>-<design>-<hash>``: the hash of the design settings, the study file, the
-    model configuration every row starts from and the package version, so that a
-    changed value in the configuration or a new version starts a new study."""
+                base_overrides: Sequence[str], extra: str = "") -> str:
+    """``<kind>-<design>-<hash>``: the hash of the design settings, the study file (and
+    ``extra``, e.g. a calibration's targets), the model configuration every row starts
+    from and the package version, so that a changed value in the configuration or a new
+    version starts a new study."""
     if settings.name:
         return settings.name
     text = json.dumps(
@@ -159,6 +205,7 @@ def study_id_of(settings: StudySettings, study_file: StudyFile, case: Case,
             "config": case.model_config(),
             "base": list(base_overrides),
             "file": study_file.text,
+            **({"extra": extra} if extra else {}),
             "version": __version__,
         },
         sort_keys=True,
@@ -218,6 +265,10 @@ def run_design_study(
     study_id = study_id_of(settings, study_file, case, base_overrides)
     root = Path(settings.store_dir) / study_id
     store = RunStore(root, config_yaml=config_yaml)
+    stale = store.remove_stale_temporaries()
+    if stale:
+        log.info("study %s: removed %d temporary file(s) a killed run left", study_id,
+                 len(stale))
     todo = list(range(len(rows)))
     if resume and not force:
         done = _stored_indices(store, study_id)
@@ -235,18 +286,23 @@ def run_design_study(
         return [*base, *row_overrides(typed_row(case, rows[index]))]
 
     if todo:
-        run_design(
-            [rows[i] for i in todo],
-            evaluate,
-            sample_indices=todo,
-            n_jobs=settings.n_jobs,
-            progress=settings.progress,
-            desc=study_id,
-            backend=settings.executor,
-            dask_address=settings.dask_address or None,
-            on_result=lambda batch: store.write_part(
-                _normalise(batch, study_id, group_choices, overrides_of)),
-        )
+        try:
+            run_design(
+                [rows[i] for i in todo],
+                evaluate,
+                sample_indices=todo,
+                n_jobs=settings.n_jobs,
+                progress=settings.progress,
+                desc=study_id,
+                backend=settings.executor,
+                dask_address=settings.dask_address or None,
+                on_result=lambda batch: store.write_part(
+                    _normalise(batch, study_id, group_choices, overrides_of)),
+            )
+        except KeyboardInterrupt as interrupt:
+            stored = len(_stored_indices(store, study_id))
+            name = getattr(interrupt, "signal_name", "Ctrl-C")
+            raise StudyInterrupted(stored, len(rows), root, name) from None
     store.collect()
     frame = one_per_sample(store.read(study_id))
     summary = failure_summary(frame)

@@ -119,7 +119,7 @@ def _fmt_duration(seconds: float) -> str:
     return f"{h}:{m:02d}:{s:02d}" if h else f"{m:02d}:{s:02d}"
 
 
-class _Progress:
+class Progress:
     """tqdm if available, else a throttled ``done/total rate ETA`` line on stderr."""
 
     def __init__(self, total: int, enabled: bool, desc: str, stream: TextIO | None = None) -> None:
@@ -290,7 +290,7 @@ def run_design(
         raise ValueError(f"batch_size must be a positive integer, got {batch_size!r}")
 
     records: dict[int, dict[str, Any]] = {}
-    bar = _Progress(n, progress, desc)
+    bar = Progress(n, progress, desc)
 
     def accept(batch: list[dict[str, Any]]) -> None:
         for rec in batch:
@@ -428,6 +428,11 @@ def _loky_stream(
             done, pending = wait(pending, return_when=FIRST_COMPLETED)
             for fut in done:
                 yield fut.result()
+    except KeyboardInterrupt:
+        # Ctrl-C or SIGTERM: no worker may outlive the study (a reusable executor would
+        # keep them, idle, for its timeout)
+        executor.shutdown(wait=True, kill_workers=True)
+        raise
     finally:  # interrupted (Ctrl-C, crash, on_result error): drop what has not started
         for fut in pending:
             fut.cancel()

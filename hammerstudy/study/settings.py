@@ -12,11 +12,13 @@ from dataclasses import dataclass
 
 from ..models.validation import check_declared, declared
 
-__all__ = ["StudySettings", "STUDY_KINDS", "DESIGN_KINDS"]
+__all__ = ["StudySettings", "STUDY_KINDS", "DESIGN_KINDS", "SEARCH_KINDS"]
 
 #: Kinds of study that run a design from a study file.
 DESIGN_KINDS = ("grid", "sobol", "morris")
-STUDY_KINDS = ("single", *DESIGN_KINDS, "chapter4")
+#: Kinds of study that search: a design optimisation and a calibration.
+SEARCH_KINDS = ("optimize", "calibrate")
+STUDY_KINDS = ("single", *DESIGN_KINDS, *SEARCH_KINDS, "chapter4")
 
 
 @dataclass(frozen=True)
@@ -45,6 +47,10 @@ class StudySettings:
     progress: bool = declared("show a progress bar with rate and ETA")
     executor: str = declared("where the rows run", choices=("loky", "dask"))
     dask_address: str = declared("dask scheduler address (empty: a local cluster)")
+    trials: int = declared("trials of study=optimize (0: the study file's search.trials)",
+                           low=0, high=10**6)
+    optuna_storage: str = declared("Optuna storage URL of study=optimize (empty: an SQLite "
+                                   "database in the study's store directory)")
 
     def __post_init__(self) -> None:
         check_declared(self, "study")

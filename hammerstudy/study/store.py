@@ -569,7 +569,36 @@ def read_parquet_file(path: str | os.PathLike) -> pa.Table:
     except (pa.ArrowException, OSError) as exc:
         raise _unreadable(path, exc) from None
     _check_metadata(path, table.schema)
+    _check_core_columns(path, table.schema)
     return table
+
+
+#: Core columns every row of a store file has, and the Arrow type kinds they may have
+#: (a column of nulls only is allowed: a part of failed runs has no regime).
+_REQUIRED = {"run_id": "string", "study_id": "string", "sample_index": "integer",
+             "status": "string"}
+
+
+def _check_core_columns(path: Path, schema: pa.Schema) -> None:
+    """A file carrying our marker must also have our core columns with their types, or
+    merging it would spoil the whole store."""
+    checks = {"string": pa.types.is_string, "integer": pa.types.is_integer,
+              "float": pa.types.is_floating}
+    for name in _REQUIRED:
+        if name not in schema.names:
+            raise StoreError(f"{path}: run-store file without the core column {name!r}; "
+                             "expected a part or results.parquet written by hammerstudy")
+    for field in schema:
+        core = CORE_SCHEMA.field(field.name).type if field.name in CORE_SCHEMA.names else None
+        if core is None or pa.types.is_null(field.type):
+            continue
+        expected = ("string" if pa.types.is_string(core) else
+                    "integer" if pa.types.is_integer(core) else
+                    "float" if pa.types.is_floating(core) else None)
+        if expected and not checks[expected](field.type):
+            raise StoreError(f"{path}: core column {field.name!r} is {field.type}, not "
+                             f"{expected}; expected a part or results.parquet written by "
+                             "hammerstudy")
 
 
 def read_metadata(path: str | os.PathLike) -> dict[str, str]:
@@ -617,6 +646,26 @@ def _lock(path: Path):
             yield
         finally:
             fcntl.flock(handle, fcntl.LOCK_UN)
+
+
+def _writer_is_gone(path: Path, now: float) -> bool:
+    """Whether the process that was writing the temporary file ``path`` has ended."""
+    fields = path.name.split("-")  # .part-<stamp>-<pid>-<uuid>-<uuid>.tmp
+    if path.name.startswith(".part-") and len(fields) >= 4 and fields[2].isdigit():
+        pid = int(fields[2])
+        if pid == os.getpid():
+            return False
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            return True
+        except PermissionError:
+            return False
+        return False
+    try:
+        return now - path.stat().st_mtime > 3600.0
+    except FileNotFoundError:
+        return False
 
 
 def _is_store_file(path: Path) -> bool:
@@ -670,6 +719,22 @@ class RunStore:
         stamp = _now().strftime("%Y%m%dT%H%M%S%f")
         name = f"part-{stamp}-{os.getpid()}-{uuid.uuid4().hex[:8]}.parquet"
         return _write_atomic(table, self.parts_dir / name, provenance_metadata(self.config_yaml))
+
+    def remove_stale_temporaries(self) -> list[Path]:
+        """Remove the temporary files (``.part-*.tmp``, ``.results-*.tmp``) a killed
+        writer left: a part's name holds its writer's process id, removed when that
+        process is gone; a results file's, when older than an hour. Returns them."""
+        removed = []
+        now = time.time()
+        candidates = list(self.parts_dir.glob(".part-*.tmp")) if self.parts_dir.is_dir() else []
+        candidates += list(self.root.glob(".results-*.tmp")) if self.root.is_dir() else []
+        for path in candidates:
+            if not _writer_is_gone(path, now):
+                continue
+            with contextlib.suppress(FileNotFoundError):
+                path.unlink()
+                removed.append(path)
+        return removed
 
     def collect(self) -> Path:
         """Merge ``results.parquet`` and every part into a new ``results.parquet``

@@ -19,18 +19,27 @@ naming the file and the entry.
 
 from __future__ import annotations
 
+import math
+import re
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 from typing import Any
 
 import yaml
 
-from ..models.validation import field_types
-from ..sim.case import GROUPS, Case
+from ..sim.case import Case
 from ..sim.catalogue import known_metrics
 from .design import Factor, factors_from_spec
+from .search_spec import (
+    Constraint,
+    Objective,
+    SearchSpec,
+    parse_constraints,
+    parse_objectives,
+    parse_search,
+)
 
 __all__ = [
     "StudyFile",
@@ -42,7 +51,9 @@ __all__ = [
 ]
 
 #: The fields a study file may have.
-STUDY_FILE_FIELDS = ("description", "outputs", "overrides", "factors")
+STUDY_FILE_FIELDS = ("description", "outputs", "overrides", "factors", "objectives",
+                     "constraints", "search", "targets", "fit_groups",
+                     "change_weight")
 
 
 @dataclass(frozen=True)
@@ -56,10 +67,42 @@ class StudyFile:
     outputs: tuple[str, ...]
     overrides: tuple[str, ...]
     factors: dict
+    objectives: tuple[Objective, ...] = ()
+    constraints: tuple[Constraint, ...] = ()
+    search: SearchSpec = field(default_factory=SearchSpec)
+    targets: str = ""
+    fit_groups: tuple[str, ...] = ()
+    #: ``study=calibrate``: weight of each target's change from its reference case in
+    #: the fit, next to its value (0: values only).
+    change_weight: float = 0.0
+
+    def target_text(self) -> tuple[str, str]:
+        """(where, CSV text) of the targets file, relative to the study file."""
+        if not self.targets:
+            raise ValueError(f"study file {self.path}: no targets: a calibration names a "
+                             "CSV of (case, overrides, metric, value, weight, group) rows")
+        target = Path(self.targets).expanduser()
+        candidates = [target] if target.is_absolute() else [Path(self.path).parent / target]
+        for candidate in candidates:
+            if candidate.is_file():
+                return str(candidate), candidate.read_text()
+        packaged = _package_studies().joinpath(self.targets)
+        if self.path.startswith("hammerstudy/studies/") and packaged.is_file():
+            return f"hammerstudy/studies/{self.targets}", packaged.read_text()
+        raise ValueError(f"study file {self.path}: targets = {self.targets!r}: no such file")
 
 
 class _UniqueKeyLoader(yaml.SafeLoader):
-    """A YAML loader that refuses a key given twice in one mapping."""
+    """A YAML loader that refuses a key given twice in one mapping and reads ``1e4`` and
+    ``1.0e4`` as numbers, as YAML 1.2 and the Hydra configs do (PyYAML's YAML 1.1 wants
+    ``1.0e+4``)."""
+
+
+_UniqueKeyLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]?[0-9]+$"),
+    list("-+0123456789."),
+)
 
 
 def _construct_mapping(loader: _UniqueKeyLoader, node: yaml.MappingNode, deep: bool = False):
@@ -157,28 +200,34 @@ def load_study_file(design: str, extra_dirs: Sequence[Path] = ()) -> StudyFile:
         raise ValueError(f"{where}: no factors")
     if not isinstance(factors, dict):
         raise ValueError(f"{where}: factors must be a mapping of parameter keys to ranges")
+    fit_groups = data.get("fit_groups") or []
+    if not isinstance(fit_groups, list) or not all(isinstance(g, str | int | float)
+                                                   for g in fit_groups):
+        raise ValueError(f"{where}: fit_groups must be a list of target group names")
+    targets = data.get("targets") or ""
+    if not isinstance(targets, str):
+        raise ValueError(f"{where}: targets must be the path of a CSV file")
+    change_weight = data.get("change_weight", 0.0)
+    if isinstance(change_weight, bool) or not isinstance(change_weight, int | float) \
+            or not (change_weight >= 0 and math.isfinite(change_weight)):
+        raise ValueError(f"{where}: change_weight = {change_weight!r} is not allowed: must "
+                         "be a number >= 0")
     name = Path(path).stem
     return StudyFile(name, path, text, str(data.get("description") or ""), tuple(outputs),
-                     _check_overrides(data.get("overrides"), where), dict(factors))
-
-
-def _field_type(case: Case, key: str) -> Any:
-    """The declared type of the parameter ``key`` (``float``, ``int``, ...)."""
-    group, _, name = key.partition(".")
-    return field_types(type(getattr(case, GROUPS[group])))[name]
+                     _check_overrides(data.get("overrides"), where), dict(factors),
+                     parse_objectives(data.get("objectives"), where, required=False),
+                     parse_constraints(data.get("constraints"), where),
+                     parse_search(data.get("search"), where), targets,
+                     tuple(str(g) for g in fit_groups), float(change_weight))
 
 
 def _numeric_parameter(case: Case, key: str, where: str) -> float:
     """The value of the numeric parameter ``key`` in ``case`` (a ValueError otherwise)."""
     try:
-        value = case.value(key)
+        return case.numeric(key)
     except ValueError as error:
-        raise ValueError(f"{where}: factors.{key}: {error}") from None
-    kind = _field_type(case, key)
-    if kind not in (float, int):
-        raise ValueError(f"{where}: factors.{key} is not a numeric parameter (it is "
-                         f"{getattr(kind, '__name__', kind)}); a factor varies a number")
-    return float(value)
+        raise ValueError(f"{where}: factors.{key}: {error}; a factor varies a number") \
+            from None
 
 
 def design_factors(study_file: StudyFile, case: Case) -> list[Factor]:
@@ -220,5 +269,5 @@ def design_factors(study_file: StudyFile, case: Case) -> list[Factor]:
 def typed_row(case: Case, row: dict[str, float]) -> dict[str, Any]:
     """A design row with the values of integer parameters rounded (grid levels and
     samples are floats)."""
-    return {key: int(round(value)) if _field_type(case, key) is int else value
+    return {key: int(round(value)) if case.field_type(key) is int else value
             for key, value in row.items()}

@@ -1,0 +1,131 @@
+"""Report of a ``study=calibrate`` fit: the fitted parameters with their uncertainty, and
+the errors before and after, per group, for the fitted and the held-out targets.
+
+Writes ``report.md``, ``parameters.csv`` (key, start, fitted, standard error, bounds)
+and ``calibration.csv`` (every target: group, case, metric, target, model before and
+after, errors, direction agreement) into the study's store directory.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from ..sim.catalogue import metric_info
+from ..study.calibrate import Calibration, score
+from .common import column_label, fmt_g, md_table
+
+__all__ = ["write_calibration_report", "summary"]
+
+
+def summary(scored: pd.DataFrame) -> dict[str, float]:
+    """Mean |error| [%] and the direction agreements of scored targets."""
+    judged = scored["direction_agrees"].dropna()
+    return {
+        "targets": float(len(scored)),
+        "mean_abs_error_pct": float(np.nanmean(np.abs(scored["error_pct"]))),
+        "directions_agree": float(judged.sum()),
+        "directions_judged": float(len(judged)),
+    }
+
+
+def _summary_text(s: dict[str, float]) -> str:
+    return (f"mean |error| {s['mean_abs_error_pct']:.2f} % over {int(s['targets'])} values; "
+            f"directions agree for {int(s['directions_agree'])} of "
+            f"{int(s['directions_judged'])}")
+
+
+def write_calibration_report(cal: Calibration) -> Path:
+    """Write the calibration report; returns ``report.md``."""
+    before = score(cal.targets, cal.before)
+    after = score(cal.targets, cal.after)
+    table = before[["group", "case", "metric", "target"]].copy()
+    table["model_before"] = before["model"]
+    table["error_before_pct"] = before["error_pct"]
+    table["direction_before"] = before["direction_agrees"]
+    table["model_after"] = after["model"]
+    table["error_after_pct"] = after["error_pct"]
+    table["direction_after"] = after["direction_agrees"]
+    table["fitted"] = table["group"].isin(cal.fit_groups)
+    table.to_csv(cal.root / "calibration.csv", index=False)
+    fit_mask, hold_mask = table["fitted"], ~table["fitted"]
+    lines = [
+        f"# Calibration {cal.study_id}", "",
+        "**How to read this report.** The parameters below were fitted by weighted least "
+        "squares (a global search, then a local polish) to the target values of the "
+        "*fitted* groups; the *held-out* groups were not used by the fit and show whether "
+        "it generalises. An error is (model - target) / target; a direction agrees when "
+        "the change from the case's reference case has the same sign in the model and the "
+        "targets (both within 0.5 % counts as agreeing).", "",
+        f"Fitted groups: {', '.join(cal.fit_groups)}; held out: "
+        f"{', '.join(sorted(set(table['group']) - set(cal.fit_groups))) or 'none'}. "
+        f"{cal.evaluations} parameter vectors evaluated on the fitted cases (a global "
+        f"{cal.search.sampler} search of {cal.search.trials}, then a least-squares polish of "
+        f"at most {cal.search.polish} iterations); final cost "
+        f"{cal.cost:.4g} ({cal.message}).", "",
+        "## Parameters", "",
+    ]
+    rows, records = [], []
+    for f in cal.factors:
+        std = cal.std[f.name]
+        at_bound = min(abs(cal.fitted[f.name] - f.low),
+                       abs(cal.fitted[f.name] - f.high)) <= 1e-3 * (f.high - f.low)
+        rows.append([column_label(f"cfg.{f.name}"), f"`{f.name}`", fmt_g(cal.start[f.name]),
+                     fmt_g(cal.fitted[f.name]),
+                     "" if not math.isfinite(std) else f"± {fmt_g(std)}",
+                     f"{fmt_g(f.low)} - {fmt_g(f.high)}", "at a bound" if at_bound else ""])
+        records.append({"key": f.name, "start": cal.start[f.name],
+                        "fitted": cal.fitted[f.name], "standard_error": std, "low": f.low,
+                        "high": f.high, "at_bound": at_bound})
+    pd.DataFrame(records).to_csv(cal.root / "parameters.csv", index=False)
+    lines += md_table(["parameter", "key", "start", "fitted", "standard error", "bounds", ""],
+                      rows)
+    lines += ["", "The standard errors come from the Jacobian covariance s² (JᵀJ)⁻¹ at the "
+              "fit (s² the residual variance); a parameter at a bound, or a large "
+              "correlation below, means the targets do not pin it down.", ""]
+    if len(cal.factors) > 1:
+        names = [f.name.split(".")[-1] for f in cal.factors]
+        corr = [[names[i], *[fmt_g(cal.correlation[i, j]) for j in range(len(names))]]
+                for i in range(len(names))]
+        lines += ["Correlations of the fitted parameters:", "",
+                  *md_table(["", *names], corr), ""]
+    lines += ["## Errors before and after", ""]
+    overall = []
+    for label, mask in (("fitted", fit_mask), ("held out", hold_mask), ("all", None)):
+        part_b = before if mask is None else before[mask.to_numpy()]
+        part_a = after if mask is None else after[mask.to_numpy()]
+        if part_b.empty:
+            continue
+        overall.append([label, _summary_text(summary(part_b)), _summary_text(summary(part_a))])
+    lines += md_table(["targets", "before (start values)", "after (fitted)"], overall) + [""]
+    group_rows = []
+    for group in sorted(set(table["group"]), key=str):
+        mask = (table["group"] == group).to_numpy()
+        sb, sa = summary(before[mask]), summary(after[mask])
+        group_rows.append([group, "fitted" if group in cal.fit_groups else "held out",
+                           f"{sb['mean_abs_error_pct']:.2f}", f"{sa['mean_abs_error_pct']:.2f}",
+                           f"{int(sb['directions_agree'])}/{int(sb['directions_judged'])}",
+                           f"{int(sa['directions_agree'])}/{int(sa['directions_judged'])}"])
+    lines += md_table(["group", "", "mean |error| before [%]", "after [%]",
+                       "directions before", "after"], group_rows) + [""]
+    lines += ["## Every target", ""]
+    target_rows = []
+    for r in table.to_dict("records"):
+        info = metric_info(r["metric"])
+        target_rows.append([r["group"], r["case"], info.label, info.unit, fmt_g(r["target"]),
+                            fmt_g(r["model_before"]), f"{r['error_before_pct']:+.1f} %",
+                            fmt_g(r["model_after"]), f"{r['error_after_pct']:+.1f} %",
+                            {True: "agrees", False: "**differs**", None: ""}[
+                                r["direction_after"]]])
+    lines += md_table(["group", "case", "quantity", "unit", "target", "before", "error",
+                       "after", "error", "direction after"], target_rows)
+    changed = {c for c in cal.regimes_before if cal.regimes_before[c] != cal.regimes_after.get(c)}
+    if changed:
+        lines += ["", "Regime changed by the fit: " + ", ".join(
+            f"{c} ({cal.regimes_before[c]} -> {cal.regimes_after[c]})" for c in sorted(changed))]
+    path = cal.root / "report.md"
+    path.write_text("\n".join(lines) + "\n")
+    return path

@@ -1,0 +1,251 @@
+"""``study=optimize``: a multi-objective design search with Optuna inside one job.
+
+The study file names the objectives, the constraints, the factors and the sampler
+(``docs/studies.md``). Trials are asked from Optuna in rounds of ``search.batch`` (a
+fixed number, so the search is the same whatever the number of workers), their rows run
+on the design workers (:func:`hammerstudy.study.runner.run_design`, each row applied to
+the composed case), stored in the run store like any design row (``sample_index`` =
+trial number) and told back to Optuna. The trials live in an Optuna storage: an SQLite
+database inside the store directory (``optuna.db``), or ``study.optuna_storage`` (any
+RDB URL, e.g. PostgreSQL, so that several machines share one search). Killing the job
+and running it again resumes: the trials a killed job left running are marked failed
+and replaced (their rows, where they were stored, stay in the store, which the front is
+read from).
+
+The nominal design (every factor at the case's own value) is the first trial, so the
+front can be read against it.
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+import logging
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from ..sim.case import Case
+from .design import Factor
+from .execute import StudyInterrupted, _normalise, evaluate_row, one_per_sample
+from .runner import run_design
+from .search_spec import SearchSpec
+from .settings import StudySettings
+from .store import RunStore
+from .study_file import StudyFile, typed_row
+
+__all__ = ["SearchRun", "run_search", "pareto_front", "sampler_of", "import_optuna",
+           "OPTUNA_FILE"]
+
+log = logging.getLogger("hammerstudy")
+
+#: The Optuna database inside the store directory.
+OPTUNA_FILE = "optuna.db"
+
+
+def import_optuna():
+    """Optuna, imported when a search starts (it costs ~0.5 s), its per-trial log off."""
+    import optuna
+
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    return optuna
+
+
+@dataclass
+class SearchRun:
+    """A search that has run: its store, the Optuna study, the rows (one per trial)."""
+
+    study_id: str
+    root: Path
+    store: RunStore
+    settings: StudySettings
+    study_file: StudyFile
+    factors: list[Factor]
+    storage_url: str
+    frame: pd.DataFrame
+    nominal: dict[str, float]
+
+
+def _storage_url(settings: StudySettings, root: Path) -> str:
+    return settings.optuna_storage or f"sqlite:///{(root / OPTUNA_FILE).resolve()}"
+
+
+def open_storage(url: str):
+    """The Optuna storage at ``url``; a one-line ValueError when it cannot be opened."""
+    optuna = import_optuna()
+    try:
+        return optuna.storages.RDBStorage(url)
+    except Exception as error:  # noqa: BLE001 - SQLAlchemy raises many kinds
+        first = str(error).strip().splitlines()[0] if str(error).strip() else type(error)
+        raise ValueError(f"study.optuna_storage = {url!r} cannot be opened: {first}") \
+            from None
+
+
+def sampler_of(spec: SearchSpec):
+    """The Optuna sampler the study file names; constrained samplers read the
+    violations each trial records with ``Trial.set_constraint``."""
+    optuna = import_optuna()
+    if spec.sampler == "nsga2":
+        return optuna.samplers.NSGAIISampler(seed=spec.seed, population_size=spec.population)
+    if spec.sampler == "tpe":
+        return optuna.samplers.TPESampler(seed=spec.seed, multivariate=True)
+    if spec.sampler == "qmc":
+        return optuna.samplers.QMCSampler(seed=spec.seed, scramble=True)
+    return optuna.samplers.RandomSampler(seed=spec.seed)
+
+
+def _suggest(trial, factors: Sequence[Factor], case: Case) -> dict[str, float]:
+    row = {}
+    for f in factors:
+        if case.field_type(f.name) is int:
+            row[f.name] = float(trial.suggest_int(f.name, math.ceil(f.low), math.floor(f.high),
+                                                  log=f.scale == "log"))
+        else:
+            row[f.name] = trial.suggest_float(f.name, f.low, f.high, log=f.scale == "log")
+    return row
+
+
+def _outcome(record: dict, study_file: StudyFile):
+    """(objective values, constraint violations) of a stored row, or None (failed)."""
+    if record.get("status") == "failed":
+        return None
+    values = []
+    for objective in study_file.objectives:
+        value = record.get(objective.metric)
+        if value is None or not isinstance(value, int | float) or not math.isfinite(value):
+            return None
+        values.append(float(value))
+    violations = {c.text: min(c.violation(record), 1e12) for c in study_file.constraints}
+    return values, violations
+
+
+def _tell(study, trial, record: dict, study_file: StudyFile) -> None:
+    """Tell Optuna a trial's outcome, its constraint violations (≤ 0 is feasible)
+    set on the trial first so that the sampler ranks infeasible designs last."""
+    optuna = import_optuna()
+    outcome = _outcome(record, study_file)
+    if outcome is None:
+        study.tell(trial, state=optuna.trial.TrialState.FAIL)
+        return
+    values, violations = outcome
+    for name, violation in violations.items():
+        trial.set_constraint(name, violation)
+    study.tell(trial, values)
+
+
+def run_search(
+    case: Case,
+    settings: StudySettings,
+    study_file: StudyFile,
+    factors: list[Factor],
+    *,
+    study_id: str,
+    base_overrides: Sequence[str],
+    group_choices: dict[str, str],
+    resume: bool,
+    force: bool,
+    config_yaml: str | None = None,
+) -> SearchRun:
+    """Run (or resume) the search of ``study_file`` around ``case``."""
+    optuna = import_optuna()
+    root = Path(settings.store_dir) / study_id
+    store = RunStore(root, config_yaml=config_yaml)
+    store.remove_stale_temporaries()
+    root.mkdir(parents=True, exist_ok=True)
+    url = _storage_url(settings, root)
+    storage = open_storage(url)
+    if force or not resume:
+        try:
+            optuna.delete_study(study_name=study_id, storage=storage)
+        except KeyError:
+            pass
+    study = optuna.create_study(
+        study_name=study_id, storage=storage, load_if_exists=True,
+        directions=[o.direction for o in study_file.objectives],
+        sampler=sampler_of(study_file.search),
+    )
+    # a trial a killed job left running gets the outcome of its stored row, when the run
+    # finished before the kill; otherwise it is failed and replaced by a new trial
+    running = study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.RUNNING,))
+    stored = {}
+    if running and store.files():
+        frame = one_per_sample(store.read(study_id))
+        stored = {int(r["sample_index"]): r for r in frame.to_dict("records")}
+    for frozen in running:
+        if frozen.number in stored:
+            trial = optuna.trial.Trial(study, frozen._trial_id)  # to set its constraints
+            _tell(study, trial, stored[frozen.number], study_file)
+        else:
+            study.tell(frozen.number, state=optuna.trial.TrialState.FAIL)
+    nominal = {f.name: case.numeric(f.name) for f in factors}
+    if not study.trials:
+        study.enqueue_trial(nominal)
+    trials = settings.trials or study_file.search.trials
+    finished = (optuna.trial.TrialState.COMPLETE, optuna.trial.TrialState.FAIL)
+    done = sum(t.state in finished for t in study.get_trials(deepcopy=False))
+    if done:
+        log.info("study %s: resuming, %d of %d trials done", study_id, done, trials)
+    evaluate = functools.partial(evaluate_row, base_case=case, base_overrides=tuple(base_overrides),
+                                 study_id=study_id, group_choices=group_choices)
+    from .design import row_overrides
+
+    try:
+        while done < trials:
+            batch = [study.ask() for _ in range(min(study_file.search.batch, trials - done))]
+            rows = [_suggest(t, factors, case) for t in batch]
+            numbers = [t.number for t in batch]
+
+            def overrides_of(index: int, rows=rows, numbers=numbers) -> list[str]:
+                row = rows[numbers.index(index)]
+                return [*base_overrides, *row_overrides(typed_row(case, row))]
+
+            records = run_design(
+                rows, evaluate, sample_indices=numbers, n_jobs=settings.n_jobs,
+                progress=settings.progress, desc=f"{study_id} trials {done + 1}-"
+                f"{done + len(batch)} of {trials}", backend=settings.executor,
+                dask_address=settings.dask_address or None,
+                on_result=lambda b, of=overrides_of: store.write_part(
+                    _normalise(b, study_id, group_choices, of)),
+            )
+            for trial, record in zip(batch, records, strict=True):
+                _tell(study, trial, record, study_file)
+            done += len(batch)
+    except KeyboardInterrupt as interrupt:
+        name = getattr(interrupt, "signal_name", "Ctrl-C")
+        raise StudyInterrupted(done, trials, root, name) from None
+    store.collect()
+    frame = one_per_sample(store.read(study_id))
+    return SearchRun(study_id, root, store, settings, study_file, factors, url, frame, nominal)
+
+
+def pareto_front(frame: pd.DataFrame, study_file: StudyFile) -> pd.DataFrame:
+    """The feasible, non-dominated rows of a search (every objective as the study file
+    directs), each design once (its first trial), sorted by the first objective."""
+    if frame.empty:
+        return frame
+    feasible = frame[frame["status"] != "failed"].copy()
+    for constraint in study_file.constraints:
+        feasible = feasible[[constraint.holds(r) for r in feasible.to_dict("records")]]
+    if feasible.empty:
+        return feasible
+    signs = np.array([1.0 if o.direction == "minimize" else -1.0
+                      for o in study_file.objectives])
+    values = feasible[[o.metric for o in study_file.objectives]].to_numpy(float) * signs
+    keep = np.ones(len(values), dtype=bool)
+    for i in range(len(values)):
+        dominated = np.all(values <= values[i], axis=1) & np.any(values < values[i], axis=1)
+        keep[i] = not dominated.any()
+    front = feasible[keep]
+    # a sampler may propose a design again: the same run (run id), listed once
+    if "run_id" in front.columns:
+        front = front.sort_values("sample_index").drop_duplicates("run_id")
+    return front.sort_values(study_file.objectives[0].metric).reset_index(drop=True)
+
+
+def designs_of(front: pd.DataFrame) -> list[list[str]]:
+    """The override strings that re-run each row of ``front``."""
+    return [json.loads(text) for text in front["overrides"]]
