@@ -241,10 +241,14 @@ CORPUS = [
     C("optimize-bad-direction", f"study=optimize study.design={{tmp}}/opt_bad_direction.yaml "
       f"{STUDY}", "objectives[0].direction", "'minimize' or 'maximize'"),
     C("optimize-zero-budget", f"study=optimize study.design={{tmp}}/opt_zero_budget.yaml "
-      f"{STUDY}", "search.trials", ">= 1"),
+      f"{STUDY}", "search.trials", "from 1 to"),
     C("optimize-constraint-unknown-metric",
       f"study=optimize study.design={{tmp}}/opt_constraint_unknown.yaml {STUDY}",
       "nope_metric", "available"),
+    C("optimize-label-typo", f"study=optimize study.design={{tmp}}/opt_label_typo.yaml "
+      f"{STUDY}", "workin", "working"),
+    C("optimize-seed-too-large", f"study=optimize study.design={{tmp}}/opt_big_seed.yaml "
+      f"{STUDY}", "search.seed", "4294967295"),
     C("optimize-sampler-unknown", f"study=optimize study.design={{tmp}}/opt_bad_sampler.yaml "
       f"{STUDY}", "search.sampler", "nsga2"),
     C("optimize-storage-unopenable", "study=optimize study.design={tmp}/opt_ok.yaml "
@@ -260,6 +264,10 @@ CORPUS = [
       f" {STUDY}", "value_text.csv:2", "not a number"),
     C("calibrate-weight-zero", f"study=calibrate study.design={{tmp}}/cal_weight_zero.yaml"
       f" {STUDY}", "weight_zero.csv:2", "> 0"),
+    C("calibrate-fit-group-unknown", f"study=calibrate study.design={{tmp}}/cal_bad_group.yaml"
+      f" {STUDY}", "fit_groups", "the groups are"),
+    C("calibrate-case-sets-a-factor", f"study=calibrate study.design={{tmp}}/cal_clash.yaml"
+      f" {STUDY}", "tool.orifice_diameter_m", "fitted parameter"),
     C("calibrate-targets-missing", f"study=calibrate study.design={{tmp}}/cal_no_file.yaml"
       f" {STUDY}", "no_such_targets.csv", "file"),
     # ---------------------------------------------------------------- continuation
@@ -350,6 +358,10 @@ STUDY_FILES = {
         "search: {trials: 0}\n",
         "constraint_unknown": "objectives: [{metric: blow_energy_j, direction: maximize}]\n"
         "constraints: ['nope_metric >= 1']\n",
+        "label_typo": "objectives: [{metric: blow_energy_j, direction: maximize}]\n"
+        "constraints: ['regime == workin']\n",
+        "big_seed": "objectives: [{metric: blow_energy_j, direction: maximize}]\n"
+        "search: {seed: 4294967296}\n",
         "bad_sampler": "objectives: [{metric: blow_energy_j, direction: maximize}]\n"
         "search: {sampler: gradient}\n",
         "ok": "objectives: [{metric: blow_energy_j, direction: maximize}]\n",
@@ -358,6 +370,8 @@ STUDY_FILES = {
         "unknown_column": "unknown_column.csv", "unknown_metric": "unknown_metric.csv",
         "unknown_key": "unknown_key.csv", "value_text": "value_text.csv",
         "weight_zero": "weight_zero.csv", "no_file": "no_such_targets.csv",
+        "bad_group": "good_targets.csv\nfit_groups: [lab, \"4.1\"]",
+        "clash": "clash_targets.csv",
     }.items()},
     **{name: "group,case,overrides,metric,value,weight,reference\n" + row for name, row in {
         "unknown_column.csv": "",
@@ -365,6 +379,8 @@ STUDY_FILES = {
         "unknown_key.csv": "a,nominal,tool.nope_key=1,blow_energy_j,3.5,1,\n",
         "value_text.csv": "a,nominal,,blow_energy_j,big,1,\n",
         "weight_zero.csv": "a,nominal,,blow_energy_j,3.5,0,\n",
+        "good_targets.csv": "lab,nominal,,blow_energy_j,3.5,1,\n",
+        "clash_targets.csv": "a,big,tool.orifice_diameter_m=0.004,blow_energy_j,3.5,1,\n",
     }.items()},
 }
 STUDY_FILES["unknown_column.csv"] = "group,case,overrides,metric,value,colour\n"

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
 import math
 import os
@@ -39,10 +41,29 @@ def fake_result(speed: float, run_id: str, regime: str = "working"):
     )
 
 
-def cli(cwd: Path, *args: str, env: dict | None = None) -> subprocess.CompletedProcess:
+def cli_process(cwd: Path, *args: str, env: dict | None = None) -> subprocess.CompletedProcess:
+    """``python -m hammerstudy.app.runs ARGS`` in a child process, as a user runs it."""
     return subprocess.run([sys.executable, "-m", "hammerstudy.app.runs", *args], cwd=cwd,
                           capture_output=True, text=True, encoding="utf-8", timeout=300,
                           env={**os.environ, **(env or {})})
+
+
+def cli(cwd: Path, *args: str, env: dict | None = None) -> subprocess.CompletedProcess:
+    """The same command through ``main(argv)`` in this process (a child costs about 1.3 s
+    of imports). ``export`` and a changed environment still get their own process: the
+    export sets MLflow's environment variables for the process it runs in."""
+    if env or "export" in args:
+        return cli_process(cwd, *args, env=env)
+    from hammerstudy.app.runs import main
+
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.chdir(cwd), contextlib.redirect_stdout(out), \
+            contextlib.redirect_stderr(err):
+        try:
+            code = main(list(args))
+        except SystemExit as stop:  # argparse: --help, usage errors
+            code = stop.code if isinstance(stop.code, int) else int(stop.code is not None)
+    return subprocess.CompletedProcess(list(args), code, out.getvalue(), err.getvalue())
 
 
 def assert_one_line_error(done: subprocess.CompletedProcess, *needles: str) -> str:
@@ -100,7 +121,7 @@ def run_id_of(tree, path) -> str:
 
 
 def test_list_every_store_one_line_oldest_first(tree):
-    done = cli(tree.cwd, "list")
+    done = cli_process(tree.cwd, "list")
     assert done.returncode == 0, done.stderr
     assert done.stderr == ""
     lines = done.stdout.strip().splitlines()
@@ -311,7 +332,7 @@ def test_no_outputs_directory_to_search(tmp_path):
 
 @pytest.mark.parametrize("command", [[], ["list"], ["show"], ["diff"], ["export"]])
 def test_help(tmp_path, command):
-    done = cli(tmp_path, *command, "--help")
+    done = (cli_process if not command else cli)(tmp_path, *command, "--help")
     assert done.returncode == 0
     assert done.stdout.startswith("usage: python -m hammerstudy.app.runs")
 

@@ -71,7 +71,7 @@ def test_pareto_front_is_the_non_dominated_feasible_set():
 def test_constraint_violation_sign_matches_holds(text, row, holds):
     (constraint,) = parse_constraints([text], "t")
     assert constraint.holds(row) is holds
-    assert (constraint.violation(row) <= 0) is holds or text.endswith("< 3500")
+    assert (constraint.violation(row) <= 0) is holds
 
 
 def _hammerstudy(args, cwd: Path) -> subprocess.CompletedProcess:
@@ -195,3 +195,47 @@ def test_calibrate_recovers_the_parameters_the_targets_were_made_with(tmp_path):
     fitted = pd.read_csv(root / "parameters.csv").set_index("key")["fitted"]
     for key, value in truth.items():
         assert fitted[key] == pytest.approx(value, rel=0.01), key
+
+
+@pytest.mark.slow
+def test_a_search_killed_mid_batch_resumes_to_its_full_budget(tmp_path):
+    """SIGKILL to the whole process group after the first trials are stored: the rerun
+    counts only finished trials, replaces the lost ones, ends with the whole budget of
+    completed trials and does not propose the first trials' designs again."""
+    import os
+    import signal
+    import time
+
+    import optuna
+
+    design = tmp_path / "small_search.yaml"
+    design.write_text(SEARCH_FILE.replace("trials: 8,", "trials: 16,"))
+    args = ["study=optimize", f"study.design={design}", f"study.store_dir={tmp_path}/s",
+            "study.progress=false", f"hydra.run.dir={tmp_path}/run"]
+    slow = {**os.environ, "HAMMERSTUDY_FAULTS": "slow@*"}  # every row 0.1 s longer
+    proc = subprocess.Popen([sys.executable, "-m", "hammerstudy", *args], cwd=tmp_path,
+                            env=slow, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            start_new_session=True)
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and not list(tmp_path.glob("s/*/parts/part-*.parquet")):
+        assert proc.poll() is None, "the search ended before it could be killed"
+        time.sleep(0.05)
+    time.sleep(0.3)  # into the next batch
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait(timeout=60)
+    (root,) = (tmp_path / "s").iterdir()
+    storage = f"sqlite:///{root}/optuna.db"
+    before = len(optuna.load_study(study_name=root.name, storage=storage).trials)
+    done = _hammerstudy(args, tmp_path)
+    assert done.returncode == 0, done.stderr
+    study = optuna.load_study(study_name=root.name, storage=storage)
+    complete = [t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE]
+    lost = [t for t in study.trials if t.user_attrs.get("hammerstudy.lost")]
+    assert len(complete) == 16 - sum(t.state == optuna.trial.TrialState.FAIL
+                                     and not t.user_attrs.get("hammerstudy.lost")
+                                     for t in study.trials)
+    assert all(t.state == optuna.trial.TrialState.FAIL for t in lost)
+    frame = pd.read_parquet(root / "results.parquet")
+    assert frame["sample_index"].is_unique
+    # the resumed sampler moved on: its first trial is not the first sampled trial again
+    assert study.trials[before].params != study.trials[1].params

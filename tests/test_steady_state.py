@@ -234,7 +234,7 @@ def test_a_shooting_iterate_that_diverges_fails_the_attempt_not_the_run():
     settings = SimpleNamespace(orbit_tolerance=1e-3)
     note, found = orbit._shoot(SimpleNamespace(advance=advance), sections, 2, settings,
                                np.ones(2))
-    assert found is None and "failed" in note
+    assert found is None and "left the physical states" in note
 
     def timeout(x, k, stage):
         raise SimulationError("wall-time limit", "timeout")

@@ -9,8 +9,9 @@ groups) and runs what ``study`` asks for:
   ``rerun=save`` the time series as ``run.rrd`` (``rerun=spawn`` opens the viewer).
   In a multirun (``-m``) every job adds its row to the sweep directory's store and
   the sweep is collected into ``results.parquet`` when it ends (also when jobs failed).
-* ``study=grid|sobol|morris``: a design from a study file (``study.design=...``), run
-  inside this one job (:mod:`hammerstudy.app.studies`).
+* ``study=grid|sobol|morris|optimize|calibrate``: a design, a search or a fit from a
+  study file (``study.design=...``), run inside this one job
+  (:mod:`hammerstudy.app.studies`).
 * ``study=chapter4``: the thesis's Tables 4.3-4.14 beside ours.
 """
 
@@ -174,6 +175,7 @@ def _single(cfg: DictConfig, overrides: list[str], hydra_cfg) -> float:
         "starts": result.starts,
         "metrics": result.metrics,
         "config_hash": case.config_hash,
+        "run_id": case.config_hash,  # the run's id in every store (runs show / diff)
         "initial_state": result.initial_state.strategy,
         "wall_time_s": result.wall_time_s,
         "solver_stats": result.stats,

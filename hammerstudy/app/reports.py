@@ -34,6 +34,7 @@ from ..report.chapter4 import (
 )
 from ..report.continuation import DEFAULT_METRICS as DEFAULT_CONTINUATION_METRICS
 from ..report.hand_arm import BENT_ARM_OPTIONS, GLOVE_OPTION, HAV_OPTIONS, write_report
+from ..sim.integrate import SimulationError
 from .build import hand_arm_model, simulate
 from .compose import compose
 
@@ -235,6 +236,13 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as error:
         print(f"hammerstudy reports: error: {str(error).splitlines()[0]}", file=sys.stderr)
         return 2
+    except SimulationError as error:  # a run that failed: the report cannot be drawn
+        print(f"hammerstudy reports: a simulation failed: {str(error).splitlines()[0]}",
+              file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print(f"hammerstudy reports: interrupted ({command})", file=sys.stderr)
+        return 130
 
 
 def _chapter4_main(args) -> int:

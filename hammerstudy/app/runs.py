@@ -515,10 +515,6 @@ def _batches(params: dict, metrics: dict, tags: dict, timestamp: int, Metric, Pa
     return batches
 
 
-def _slug(name: str) -> str:
-    return re.sub(r"[^\w.\-]+", "_", name).strip("._") or "experiment"
-
-
 def _experiment_id(client, name: str, uri: str, study_ids: set[str]) -> str:
     found = client.get_experiment_by_name(name)
     if found is not None:
@@ -526,10 +522,12 @@ def _experiment_id(client, name: str, uri: str, study_ids: set[str]) -> str:
             raise UsageError(f"experiment {name!r} is deleted in {uri}: restore it in MLflow "
                              "or give --experiment NAME")
         return found.experiment_id
+    from ..report.common import slug
+
     location = None
     if uri.startswith("sqlite:"):
         db = Path(uri[len("sqlite:///"):])
-        location = (db.parent / "mlartifacts" / _slug(name)).as_uri()
+        location = (db.parent / "mlartifacts" / slug(name)).as_uri()
     tags = {"hammerstudy.study_ids": ", ".join(sorted(study_ids))[:_MAX_TAG_VALUE]}
     return client.create_experiment(name, artifact_location=location, tags=tags)
 

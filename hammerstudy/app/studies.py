@@ -1,11 +1,14 @@
-"""Design studies inside one Hydra job: ``study=grid``, ``study=sobol``, ``study=morris``.
+"""Studies inside one Hydra job: ``study=grid|sobol|morris`` (designs),
+``study=optimize`` (an Optuna search) and ``study=calibrate`` (a fit to targets).
 
-A design row is not a Hydra job (Hydra costs 0.1-0.5 s a job, more than a run): this
-module composes the configuration once — the study file's ``overrides`` first, then
-the command line's — into a :class:`~hammerstudy.sim.case.Case`, and hands it with the
-study settings to :func:`hammerstudy.study.execute.run_design_study`, which applies
-every row to that case on the workers; :func:`hammerstudy.report.design.
-write_design_report` analyses the result. Study files: ``docs/studies.md``.
+A row is not a Hydra job (Hydra costs 0.1-0.5 s a job, more than a run): this module
+composes the configuration once — the study file's ``overrides`` first, then the
+command line's — into a :class:`~hammerstudy.sim.case.Case` (a calibration: one per
+target case), and hands it with the study settings to the study layer
+(:func:`hammerstudy.study.execute.run_design_study`,
+:func:`hammerstudy.study.search.run_search`, :func:`hammerstudy.study.calibrate.
+calibrate`), which applies every row to that case on the workers; the report layer
+writes the report. Study files: ``docs/studies.md``.
 """
 
 from __future__ import annotations
@@ -76,7 +79,9 @@ def prepare_study(
         if settings.optuna_storage:
             open_storage(settings.optuna_storage)
     else:
-        target_cases(study_file, base)
+        from ..study.calibrate import check_fit
+
+        check_fit(study_file, target_cases(study_file, base)[0], factors)
     _check_writable(Path(settings.store_dir), "study.store_dir")
     return settings, study_file, base, case, factors
 
@@ -99,7 +104,7 @@ def run_study(cfg: DictConfig, overrides: list[str], group_choices: dict) -> Pat
     if settings.kind == "optimize":
         return _optimize(cfg, settings, study_file, base, case, factors, group_choices)
     if settings.kind == "calibrate":
-        return _calibrate(cfg, settings, study_file, base, factors, group_choices)
+        return _calibrate(cfg, settings, study_file, base, case, factors, group_choices)
     run = run_design_study(
         case, settings, study_file, factors,
         base_overrides=base, group_choices=group_choices,
@@ -122,20 +127,33 @@ def _optimize(cfg, settings, study_file, base, case, factors, group_choices) -> 
                      config_yaml=OmegaConf.to_yaml(cfg))
     front = pareto_front(run.frame, study_file)
     objectives = [o.metric for o in study_file.objectives]
-    verification = {}
-    for index, overrides in zip(front["sample_index"], designs_of(front), strict=True):
-        result = simulate(overrides)  # from the stored overrides, as a user would
+    verification: dict[int, dict[str, float] | None] = {}
+    designs = [] if front.empty else list(zip(front["sample_index"], designs_of(front),
+                                              strict=True))
+    for index, overrides in designs:
+        try:
+            result = simulate(overrides)  # from the stored overrides, as a user would
+        except (RuntimeError, ValueError):  # a re-run that fails is a finding, not a stop
+            verification[int(index)] = None
+            continue
         verification[int(index)] = {m: result.metrics[m] for m in objectives}
-    write_search_report(run, verification)
+    write_search_report(run, front, verification)
     return run.root
+
+
+_TARGET_CASES: dict[tuple, tuple] = {}
 
 
 def target_cases(study_file: StudyFile, base: Sequence[str]):
     """The calibration targets of ``study_file`` and a composed :class:`Case` per target
-    case (the base overrides, then the case's own), checked before any run."""
+    case (the base overrides, then the case's own), checked before any run; composed
+    once per process (the check and the run ask for the same)."""
     from ..study.calibrate import read_targets
 
     where, text = study_file.target_text()
+    key = (study_file.text, text, tuple(base), tuple(config_dirs()))
+    if key in _TARGET_CASES:
+        return _TARGET_CASES[key]
     targets = read_targets(text, where)
     cases = {}
     for target in targets:
@@ -150,24 +168,25 @@ def target_cases(study_file: StudyFile, base: Sequence[str]):
         except ValueError as error:
             raise ValueError(f"{where}: case {target.case!r}: {error}") from None
         cases[target.case] = composed
+    _TARGET_CASES[key] = (targets, cases)
     return targets, cases
 
 
-def _calibrate(cfg, settings, study_file, base, factors, group_choices) -> Path:
+def _calibrate(cfg, settings, study_file, base, case, factors, group_choices) -> Path:
     import logging
 
     from ..report.calibrate import write_calibration_report
     from ..study.calibrate import calibrate
 
     targets, cases = target_cases(study_file, base)
-    first = next(iter(cases.values()))
-    study_id = study_id_of(settings, study_file, first, base,
+    study_id = study_id_of(settings, study_file, case, base,
                            extra=study_file.target_text()[1])
     log = logging.getLogger("hammerstudy")
     result = calibrate(cases, targets, factors, settings, study_file, study_id=study_id,
                        base_overrides=base, group_choices=group_choices,
                        config_yaml=OmegaConf.to_yaml(cfg),
                        progress=(lambda line: log.info("calibration: %s", line))
-                       if settings.progress else None)
+                       if settings.progress else None,
+                       reuse=bool(cfg.resume) and not bool(cfg.force))
     write_calibration_report(result)
     return result.root

@@ -15,10 +15,13 @@ import numpy as np
 import pandas as pd
 
 from ..sim.catalogue import metric_info
-from ..study.calibrate import Calibration, score
+from ..study.calibrate import Calibration, scaled, score
 from .common import column_label, fmt_g, md_table
 
 __all__ = ["write_calibration_report", "summary"]
+
+#: A fitted value this close to a bound (in the scaled coordinate, 0 to 1) is at it.
+AT_BOUND = 1e-3
 
 
 def summary(scored: pd.DataFrame) -> dict[str, float]:
@@ -71,8 +74,8 @@ def write_calibration_report(cal: Calibration) -> Path:
     rows, records = [], []
     for f in cal.factors:
         std = cal.std[f.name]
-        at_bound = min(abs(cal.fitted[f.name] - f.low),
-                       abs(cal.fitted[f.name] - f.high)) <= 1e-3 * (f.high - f.low)
+        u = scaled(f, cal.fitted[f.name])
+        at_bound = min(u, 1.0 - u) <= AT_BOUND
         rows.append([column_label(f"cfg.{f.name}"), f"`{f.name}`", fmt_g(cal.start[f.name]),
                      fmt_g(cal.fitted[f.name]),
                      "" if not math.isfinite(std) else f"± {fmt_g(std)}",

@@ -55,7 +55,7 @@ def write_csv(points: Sequence[BranchPoint], key: str, path: Path) -> Path:
     return path
 
 
-def _plot(points: Sequence[BranchPoint], key: str, parameter_label: str, metric: str,
+def _plot(points: Sequence[BranchPoint], parameter_label: str, metric: str,
           path: Path, title: str) -> Path:
     plt = pyplot()
     fig, ax = plt.subplots(figsize=(8.0, 5.0))
@@ -114,6 +114,6 @@ def write_continuation_report(
     written = [write_csv(points, key, out / "continuation.csv")]
     for metric in metrics:
         if all(metric in p.metrics for p in points):
-            written.append(_plot(points, key, parameter_label, metric,
+            written.append(_plot(points, parameter_label, metric,
                                  out / f"continuation_{slug(metric)}.png", title))
     return written

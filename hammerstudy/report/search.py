@@ -9,14 +9,14 @@ first two objectives, every trial, the front and the nominal design marked).
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import pandas as pd
 
 from ..metrics.exposure import exposure_verdict
 from ..sim.catalogue import axis_label, metric_info
-from ..study.search import SearchRun, pareto_front
+from ..study.search import SearchRun, pareto_front, safe_url
 from .common import column_label, fmt_g, md_table, pyplot, save_figure
 
 __all__ = ["write_search_report", "VERIFY_TOLERANCE"]
@@ -63,14 +63,25 @@ def _plot(run: SearchRun, front: pd.DataFrame, path: Path) -> Path | None:
     return save_figure(fig, path)
 
 
+def rerun_gap(again: Mapping[str, float], stored: Mapping[str, float],
+              metrics: Sequence[str]) -> float:
+    """The largest relative difference between re-run and stored objective values
+    (relative to the stored value, or absolute where it is 0)."""
+    return max(abs(again[m] - stored[m]) / (abs(stored[m]) or 1.0) for m in metrics)
+
+
 def write_search_report(
     run: SearchRun,
-    verification: Mapping[int, Mapping[str, float]] | None = None,
+    front: pd.DataFrame | None = None,
+    verification: Mapping[int, Mapping[str, float] | None] | None = None,
 ) -> Path:
-    """Write the search report; ``verification`` maps a front row's sample index to the
-    objective values its re-run gave (:data:`VERIFY_TOLERANCE`). Returns ``report.md``."""
+    """Write the search report of ``run`` and its Pareto ``front`` (computed when not
+    given); ``verification`` maps a front row's sample index to the objective values its
+    re-run gave, or None where the re-run failed (:data:`VERIFY_TOLERANCE`). Returns
+    ``report.md``."""
     root = run.root
-    front = pareto_front(run.frame, run.study_file)
+    if front is None:
+        front = pareto_front(run.frame, run.study_file)
     objectives = [o.metric for o in run.study_file.objectives]
     factor_columns = [f"cfg.{f.name}" for f in run.factors]
     keep = ["sample_index", "run_id", *factor_columns, *objectives,
@@ -97,7 +108,8 @@ def write_search_report(
                              or "none"),
         f"- Search: {run.study_file.search.sampler}, {len(frame)} trials "
         f"({failed} failed), seed {run.study_file.search.seed}, "
-        f"{run.study_file.search.batch} trials per round; Optuna storage `{run.storage_url}`",
+        f"{run.study_file.search.batch} trials per round; Optuna storage "
+        f"`{safe_url(run.storage_url)}`",
         "- Factors: " + ", ".join(
             f"{column_label(c)} {fmt_g(f.low)}-{fmt_g(f.high)}"
             for c, f in zip(factor_columns, run.factors, strict=True)), "",
@@ -110,19 +122,23 @@ def write_search_report(
         nominal = _nominal_row(frame)
         header = ["trial", *[column_label(c) for c in factor_columns],
                   *[axis_label(m) for m in objectives], "exposure (A(8))", "re-run check"]
-        rows = []
+        rows, gaps = [], {}
         for record in front.to_dict("records"):
             verdict = exposure_verdict(record, float(record.get("cfg.exposure.daily_hours",
                                                                math.nan)))
             check = ""
             if verification is not None:
-                again = verification.get(int(record["sample_index"]))
-                if again is None:
+                index = int(record["sample_index"])
+                again = verification.get(index)
+                if index not in verification:
                     check = "not re-run"
+                elif again is None:
+                    check = "**re-run failed**"
                 else:
-                    worst = max(abs(again[m] / record[m] - 1.0) for m in objectives)
-                    check = (f"ok ({100 * worst:.3f} %)" if worst <= VERIFY_TOLERANCE
-                             else f"**differs by {100 * worst:.2f} %**")
+                    gap = rerun_gap(again, record, objectives)
+                    gaps[index] = gap
+                    check = (f"ok ({100 * gap:.3f} %)" if gap <= VERIFY_TOLERANCE
+                             else f"**differs by {100 * gap:.2f} %**")
             rows.append([int(record["sample_index"]),
                          *[fmt_g(record[c]) for c in factor_columns],
                          *[fmt_g(record[m]) for m in objectives], verdict, check])
@@ -134,12 +150,10 @@ def write_search_report(
                 nominal.to_dict(), float(nominal.get("cfg.exposure.daily_hours", math.nan))),
                 ""]
         if verification is not None:
-            bad = [i for i, again in verification.items()
-                   if max(abs(again[m] / front.set_index("sample_index").loc[i, m] - 1.0)
-                          for m in objectives) > VERIFY_TOLERANCE]
+            good = sum(gap <= VERIFY_TOLERANCE for gap in gaps.values())
             lines += [f"Re-run check: every front design re-simulated from its stored "
-                      f"overrides; {len(verification) - len(bad)} of {len(verification)} "
-                      f"reproduce their objectives within {100 * VERIFY_TOLERANCE:g} %.", ""]
+                      f"overrides; {good} of {len(verification)} reproduce their objectives "
+                      f"within {100 * VERIFY_TOLERANCE:g} %.", ""]
     storage = Path(run.storage_url).name if run.storage_url.startswith("sqlite") else \
         "the Optuna storage"
     lines += ["Files: `pareto.csv` / `pareto.parquet` (the front, with the overrides that "

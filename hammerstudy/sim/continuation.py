@@ -21,10 +21,15 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .case import Case
-from .measure import measure
-from .orbit import RECHECK_SLACK, SteadyState, minimal_period, steady_state
-from .run import _initial_state, _integrator
-from .shooting import anderson, arnoldi_multipliers
+from .orbit import (
+    RECHECK_SLACK,
+    SteadyState,
+    guarded_anderson,
+    minimal_period,
+    steady_state,
+)
+from .run import _initial_state, _integrator, steady_metrics
+from .shooting import arnoldi_multipliers
 
 __all__ = ["BranchPoint", "continue_steady_state", "BIFURCATIONS"]
 
@@ -61,7 +66,7 @@ class BranchPoint:
     note: str = ""
 
 
-def _classify(before: np.ndarray, after: np.ndarray) -> str:
+def _classify(after: np.ndarray) -> str:
     """How the leading multiplier left the unit circle between two points."""
     if after.size == 0:
         return "fold"
@@ -69,16 +74,6 @@ def _classify(before: np.ndarray, after: np.ndarray) -> str:
     if abs(mu.imag) > 1e-3 * abs(mu):
         return "torus"
     return "fold" if mu.real > 0 else "period_doubling"
-
-
-def _measure_point(case: Case, integrator, steady: SteadyState) -> tuple[dict, str]:
-    metrics, regime = measure(
-        steady.record, revolutions=steady.measured_revs, per_rev=integrator.per_rev,
-        revolution_s=integrator.revolution_s, hand=case.hand,
-        striker_mass_kg=case.tool.mass_striker_kg,
-        chamber_area_m2=case.tool.upper_chamber_area_m2,
-    )
-    return metrics, regime
 
 
 def _stable(multipliers: np.ndarray, neutral: int) -> bool:
@@ -108,9 +103,9 @@ def _follow(case: Case, state: np.ndarray, k: int):
     def G(x: np.ndarray) -> np.ndarray:
         return integrator.advance(x, k, "shooting")
 
-    fixed = anderson(G, state, weights, tol=tol, max_evaluations=FOLLOW_EVALUATIONS,
-                     depth=FOLLOW_DEPTH)
-    if not fixed.converged:
+    fixed = guarded_anderson(G, state, weights, tol=tol,
+                             max_evaluations=FOLLOW_EVALUATIONS, depth=FOLLOW_DEPTH)
+    if fixed is None or not fixed.converged:
         return None
     record = integrator.sampled(fixed.x, k, "measurement")
     period = minimal_period(record.states[:, :: integrator.per_rev].T, k, weights,
@@ -134,7 +129,7 @@ def _settle(case: Case, state: np.ndarray):
 
 def _point(case: Case, value: float, direction: str, steady: SteadyState, integrator,
            bifurcation: str, note: str) -> BranchPoint:
-    metrics, regime = _measure_point(case, integrator, steady)
+    metrics, regime = steady_metrics(case, steady, integrator)
     stable = steady.stable
     if steady.orbit == "periodic" and steady.stable is None:  # followed: judge it here
         stable = _stable(steady.floquet_multipliers, _neutral_count(case, metrics))
@@ -167,7 +162,7 @@ def _sweep(case: Case, key: str, values: Sequence[float], direction: str,
             steady, integrator = followed
             point = _point(at, value, direction, steady, integrator, "", "")
             if points and points[-1].stable and point.stable is False:
-                point.bifurcation = _classify(points[-1].multipliers, point.multipliers)
+                point.bifurcation = _classify(point.multipliers)
             points.append(point)
             if point.stable:
                 before, previous = previous, _Seed(point.state, point.orbit,

@@ -32,7 +32,7 @@ import numpy as np
 from ..kernel.hammer import Record
 from .integrate import Integrator, SimulationError
 from .settings import SimulationSettings
-from .shooting import anderson, detect_period, dmd_multipliers, scaled_norm
+from .shooting import FixedPoint, anderson, detect_period, dmd_multipliers, scaled_norm
 
 __all__ = ["SteadyState", "steady_state", "ORBITS", "same_attractor", "minimal_period"]
 
@@ -193,6 +193,18 @@ def steady_state(integrator: Integrator, y0: np.ndarray, settings: SimulationSet
                            stationary=False)
 
 
+def guarded_anderson(G, x0: np.ndarray, weights: np.ndarray, **kwargs) -> FixedPoint | None:
+    """:func:`anderson` on ``G``, or None when an iterate's integration fails with one
+    of :data:`EXTRAPOLATION_FAILURES`: an accelerated iterate is an extrapolation, not a
+    state the tool reached, so such a failure ends this attempt, not the run."""
+    try:
+        return anderson(G, x0, weights, **kwargs)
+    except SimulationError as error:
+        if error.kind not in EXTRAPOLATION_FAILURES:
+            raise
+        return None
+
+
 def _shoot(integrator: Integrator, sections: np.ndarray, k: int,
            settings: SimulationSettings, weights: np.ndarray):
     """Converge the k-revolution orbit from the transient's last sections; returns a
@@ -202,16 +214,11 @@ def _shoot(integrator: Integrator, sections: np.ndarray, k: int,
     def G(x: np.ndarray) -> np.ndarray:
         return integrator.advance(x, k, "shooting")
 
-    try:
-        fixed = anderson(G, sections[-1], weights, tol=tol,
-                         max_evaluations=ANDERSON_EVALUATIONS, depth=ANDERSON_DEPTH,
-                         seed=_seed(sections, k, ANDERSON_DEPTH))
-    except SimulationError as error:
-        # an accelerated iterate is an extrapolation, not a state the tool reached: one
-        # that leaves the physical states fails this attempt, not the run
-        if error.kind not in EXTRAPOLATION_FAILURES:
-            raise
-        return (f"k={k}: an accelerated iterate failed ({error})", None)
+    fixed = guarded_anderson(G, sections[-1], weights, tol=tol,
+                             max_evaluations=ANDERSON_EVALUATIONS, depth=ANDERSON_DEPTH,
+                             seed=_seed(sections, k, ANDERSON_DEPTH))
+    if fixed is None:
+        return (f"k={k}: an accelerated iterate left the physical states", None)
     if not fixed.converged:
         return (f"k={k}: not converged ({fixed.evaluations} maps, residual "
                 f"{fixed.residual:.2g})", None)

@@ -42,7 +42,6 @@ __all__ = [
     "continuation_state",
     "set_cache_dir",
     "static_initial_state",
-    "METRIC_NAMES",
     "REGIMES",
     "ORBITS",
     "SEGMENT_METRICS",
@@ -51,35 +50,6 @@ __all__ = [
 
 #: Regimes in which the tool does its job: one blow per revolution.
 OK_REGIMES = ("working",)
-
-#: Every metric of a run (segment metrics where the hand model has the segment).
-METRIC_NAMES = (
-    "p_uc_max_pa",
-    "p_uc_min_pa",
-    "blow_frequency_hz",
-    "cycle_frequency_hz",
-    "striker_bolt_impacts_per_rev",
-    "striker_bolt_contacts_per_rev",
-    "bolt_body_impacts_per_rev",
-    "bit_acc_peak_down_m_s2",
-    "bit_acc_peak_up_m_s2",
-    "bit_acc_rms_m_s2",
-    "handle_acc_rms_m_s2",
-    "handle_acc_hw_rms_m_s2",
-    "handle_acc_peak_down_m_s2",
-    "handle_acc_peak_up_m_s2",
-    "cutting_force_peak_n",
-    "orifice_open_max",
-    "blow_energy_j",
-    "impact_power_w",
-    "chamber_air_mass_mg",
-    "cycle_repeat_error",
-    "cycle_drift",
-    "period_revs",
-    "orbit_residual",
-    "max_floquet_modulus",
-    "attractor_count",
-)
 
 
 @dataclass(frozen=True)
@@ -211,10 +181,13 @@ def _kernel_stamp() -> str:
     """A digest of the kernel's, the model's and this layer's source: a cached settled
     state is only reused by the code that computed it."""
     from ..kernel import hammer as kernel
+    from ..kernel import pack
     from ..models import hammer as model
-    from . import orbit, shooting
+    from ..models import hand_arm, handle
+    from . import integrate, orbit, shooting
 
-    text = b"".join(Path(m.__file__).read_bytes() for m in (kernel, model, orbit, shooting))
+    modules = (kernel, pack, model, hand_arm, handle, integrate, orbit, shooting)
+    text = b"".join(Path(m.__file__).read_bytes() for m in modules)
     return hashlib.sha256(text).hexdigest()[:8]
 
 
@@ -267,25 +240,28 @@ def _initial_state(case: Case, start: str, integrator: Integrator, static: Initi
     return InitialState(state, "continuation")
 
 
-def _integrator(case: Case) -> tuple[Integrator, InitialState]:
+def _integrator(case: Case, deadline: float = 0.0) -> tuple[Integrator, InitialState]:
+    """The case's integrator (stopping at the ``time.perf_counter`` ``deadline``; 0:
+    ``sim.max_wall_s`` from now) and its static start."""
     static, handle_reference = static_initial_state(case.tool, case.workpiece, case.hand)
     integrator = Integrator(case.tool, case.workpiece, case.hand, case.settings,
-                            handle_reference_m=handle_reference)
+                            handle_reference_m=handle_reference, deadline=deadline)
     return integrator, static
 
 
-def steady_state_of(case: Case, start: str) -> tuple[SteadyState, Integrator]:
+def steady_state_of(case: Case, start: str,
+                    deadline: float = 0.0) -> tuple[SteadyState, Integrator]:
     """The steady state of ``case`` from one start (a name of ``sim.starts``)."""
-    integrator, static = _integrator(case)
+    integrator, static = _integrator(case, deadline)
     initial = _initial_state(case, start, integrator, static)
     return steady_state(integrator, initial.state, case.settings, start), integrator
 
 
-def _window(case: Case) -> tuple[SteadyState, Integrator]:
+def _window(case: Case, deadline: float = 0.0) -> tuple[SteadyState, Integrator]:
     """``sim.steady=window``: ``sim.duration_s`` from the first start, the last
     ``sim.measure_s`` measured."""
     settings = case.settings
-    integrator, static = _integrator(case)
+    integrator, static = _integrator(case, deadline)
     initial = _initial_state(case, settings.starts[0], integrator, static)
     T = integrator.revolution_s
     total = max(int(math.floor(settings.duration_s / T + 1e-9)), 2)
@@ -304,7 +280,9 @@ def _window(case: Case) -> tuple[SteadyState, Integrator]:
     return state, integrator
 
 
-def _metrics(case: Case, steady: SteadyState, integrator: Integrator) -> tuple[dict, str]:
+def steady_metrics(case: Case, steady: SteadyState,
+                   integrator: Integrator) -> tuple[dict, str]:
+    """Every metric of a steady state (its measured span) and its regime."""
     metrics, regime = measure(
         steady.record, revolutions=steady.measured_revs, per_rev=integrator.per_rev,
         revolution_s=integrator.revolution_s, hand=case.hand,
@@ -319,7 +297,8 @@ def _metrics(case: Case, steady: SteadyState, integrator: Integrator) -> tuple[d
     return metrics, regime
 
 
-def _span(record: Record, integrator: Integrator, steady: SteadyState):
+def _span(record: Record):
+    """Times and samples of a measured record, without its closing sample."""
     n = record.states.shape[1] - 1  # the closing sample is the next period's first
     times = record.first_sample_s + record.sample_step_s * np.arange(n)
     return times, record.states[:, :n].T, record.derivatives[:, :n].T, record.aux[:, :n].T
@@ -336,15 +315,17 @@ def simulate_case(case: Case) -> SimulationResult:
     """
     wall0 = time.perf_counter()
     settings = case.settings
+    # one wall-time limit for the whole run, whatever the number of starts
+    deadline = wall0 + settings.max_wall_s if settings.max_wall_s > 0 else 0.0
     if settings.steady == "window":
-        outcomes = [_window(case)]
+        outcomes = [_window(case, deadline)]
     else:
-        outcomes = [steady_state_of(case, start) for start in settings.starts]
+        outcomes = [steady_state_of(case, start, deadline) for start in settings.starts]
     summaries, distinct = [], []
     first_metrics: dict | None = None
     first_regime = ""
     for steady, integrator in outcomes:
-        metrics, regime = _metrics(case, steady, integrator)
+        metrics, regime = steady_metrics(case, steady, integrator)
         if first_metrics is None:
             first_metrics, first_regime = metrics, regime
         weights = integrator.weights(steady.state)
@@ -361,10 +342,12 @@ def simulate_case(case: Case) -> SimulationResult:
     assert first_metrics is not None
     first_metrics["attractor_count"] = float(len(distinct))
     steady, integrator = outcomes[0]
-    times, states, derivatives, aux = _span(steady.record, integrator, steady)
+    times, states, derivatives, aux = _span(steady.record)
     stats = {f"{stage}_revs": float(v) for stage, v in integrator.revolutions.items()}
     stats.update({f"{stage}_rhs_calls": v for stage, v in integrator.rhs_calls.items()})
     stats["simulated_s"] = sum(integrator.revolutions.values()) * integrator.revolution_s
+    stats["simulated_s_all_starts"] = sum(
+        sum(i.revolutions.values()) * i.revolution_s for _, i in outcomes)
     stats["accepted_steps"] = float(steady.record.counters[Counter.ACCEPTED])
     result = SimulationResult(
         metrics=first_metrics,

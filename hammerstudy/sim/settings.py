@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from ..models.validation import check_declared, declared, positive
+from ..models.validation import check_declared, declared
 
 __all__ = ["SimulationSettings", "STARTS"]
 
@@ -59,8 +59,6 @@ class SimulationSettings:
                                      "per revolution", unit="Hz", low=5000.0, high=2e6)
     record: str = declared("span of the recorded series (sim.steady=window)",
                            choices=("measured", "full"))
-    settle_tolerance: float = positive("largest drift of a measured window that counts as "
-                                       "steady", high=1.0)
     max_steps: int = declared("step limit of one integration", low=1000, high=10**9)
     max_wall_s: float = declared("wall-time limit of one run (0: none)", unit="s", low=0.0,
                                  high=86400.0)

@@ -24,6 +24,7 @@ covariance ``s^2 (J^T J)^-1`` at the optimum.
 from __future__ import annotations
 
 import csv
+import dataclasses
 import functools
 import io
 import logging
@@ -37,16 +38,16 @@ import pandas as pd
 
 from ..sim.case import Case
 from ..sim.catalogue import known_metrics
-from .design import Factor
+from .design import Factor, row_overrides
 from .execute import StudyInterrupted, _normalise, evaluate_row, one_per_sample
 from .runner import run_design
 from .search_spec import SearchSpec
 from .settings import StudySettings
 from .store import RunStore
-from .study_file import StudyFile
+from .study_file import StudyFile, typed_row
 
-__all__ = ["Target", "read_targets", "Calibration", "calibrate", "TARGET_COLUMNS",
-           "score"]
+__all__ = ["Target", "read_targets", "Calibration", "calibrate", "check_fit", "scaled",
+           "TARGET_COLUMNS", "score"]
 
 log = logging.getLogger("hammerstudy")
 
@@ -125,18 +126,21 @@ def read_targets(text: str, where: str) -> list[Target]:
     return targets
 
 
+def scaled(factor: Factor, value: float) -> float:
+    """Where ``value`` lies in ``factor``'s bounds, 0 to 1 (log-uniformly for a log
+    factor); a value outside the bounds (a zero leak on a log axis, say) at the nearest
+    bound."""
+    lo, hi = factor.bounds
+    if factor.scale == "log":
+        x = math.log10(value) if value > 0 else lo
+    else:
+        x = value
+    return min(max((x - lo) / (hi - lo), 0.0), 1.0)
+
+
 def _to_scaled(factors: Sequence[Factor], values: Sequence[float]) -> np.ndarray:
-    """Scaled coordinates in [0, 1] of start values; a start outside the bounds (a
-    zero leak on a log axis, say) starts at the nearest bound."""
-    out = []
-    for f, v in zip(factors, values, strict=True):
-        lo, hi = f.bounds
-        if f.scale == "log":
-            x = math.log10(v) if v > 0 else lo
-        else:
-            x = v
-        out.append(min(max((x - lo) / (hi - lo), 0.0), 1.0))
-    return np.array(out)
+    """Scaled coordinates of start values (:func:`scaled`)."""
+    return np.array([scaled(f, v) for f, v in zip(factors, values, strict=True)])
 
 
 def _from_scaled(factors: Sequence[Factor], u: Sequence[float]) -> dict[str, float]:
@@ -160,7 +164,6 @@ class Calibration:
 
     study_id: str
     root: Path
-    store: RunStore
     factors: list[Factor]
     start: dict[str, float]
     fitted: dict[str, float]
@@ -176,7 +179,6 @@ class Calibration:
     cost: float
     message: str
     search: SearchSpec = field(default_factory=SearchSpec)
-    frame: pd.DataFrame = field(default_factory=pd.DataFrame)
 
 
 def score(targets: Sequence[Target], metrics: Mapping[str, Mapping[str, float]]) -> pd.DataFrame:
@@ -216,6 +218,7 @@ def calibrate(
     group_choices: dict[str, str],
     config_yaml: str | None = None,
     progress: Callable[[str], None] | None = None,
+    reuse: bool = True,
 ) -> Calibration:
     """Fit ``factors`` of every case in ``cases`` (one per target case name) to the
     targets of ``study_file.fit_groups``; score every target before and after.
@@ -224,24 +227,26 @@ def calibrate(
     start values first), because the cost jumps where a case changes regime; then
     :func:`scipy.optimize.least_squares` from the best of them for at most
     ``search.polish`` Jacobians, each made of forward differences evaluated together on
-    the workers."""
+    the workers. ``reuse=False`` (``force=true`` or ``resume=false``) runs every case
+    again instead of reading stored runs back."""
     from scipy.optimize import least_squares
 
     root = Path(settings.store_dir) / study_id
     store = RunStore(root, config_yaml=config_yaml)
     store.remove_stale_temporaries()
     spec = study_file.search
-    fit_groups = study_file.fit_groups or tuple(sorted({t.group for t in targets}))
+    if settings.trials:  # study.trials=N: the global search's budget from the command line
+        spec = dataclasses.replace(spec, trials=settings.trials)
+    fit_groups = check_fit(study_file, targets, factors)
     fit = [t for t in targets if t.group in fit_groups]
-    if not fit:
-        raise ValueError(f"study file {study_file.path}: fit_groups {list(fit_groups)} "
-                         "select no target")
     fit_cases = sorted({t.case for t in fit} | {t.reference for t in fit if t.reference})
     all_cases = sorted(cases)
     names = [f.name for f in factors]
+    # no target case sets a factor (check_fit), so every case starts from the same values
     start = {n: cases[all_cases[0]].numeric(n) for n in names}
     simulator = _Simulator(cases, settings, store, study_id=study_id,
-                           base_overrides=tuple(base_overrides), group_choices=group_choices)
+                           base_overrides=tuple(base_overrides), group_choices=group_choices,
+                           reuse=reuse)
     history: list[tuple[float, np.ndarray]] = []  # (cost, u) of every evaluated vector
 
     def residuals_at(points: Sequence[np.ndarray]) -> list[np.ndarray]:
@@ -282,24 +287,44 @@ def calibrate(
         after_metrics = simulator.run([fitted], all_cases)[0]
     except KeyboardInterrupt as interrupt:
         name = getattr(interrupt, "signal_name", "Ctrl-C")
-        raise StudyInterrupted(len(history), spec.trials + spec.polish, root, name) \
-            from None
+        raise StudyInterrupted(len(history), spec.trials + spec.polish, root, name,
+                               unit="parameter vectors") from None
     std, correlation = _uncertainty(jacobian(solution.x), float(solution.cost), factors,
                                     fitted)
     store.collect()
-    frame = one_per_sample(store.read(study_id))
 
     def metrics_of(results):
         return {k: {m: v for m, v in r.items() if isinstance(v, int | float)}
                 for k, r in results.items()}
 
     return Calibration(
-        study_id, root, store, factors, start, fitted, std, correlation, list(targets),
+        study_id, root, factors, start, fitted, std, correlation, list(targets),
         tuple(fit_groups), metrics_of(before_metrics), metrics_of(after_metrics),
         {k: str(r.get("regime")) for k, r in before_metrics.items()},
         {k: str(r.get("regime")) for k, r in after_metrics.items()},
-        len(history), float(solution.cost), str(solution.message), spec, frame,
+        len(history), float(solution.cost), str(solution.message), spec,
     )
+
+
+def check_fit(study_file: StudyFile, targets: Sequence[Target],
+              factors: Sequence[Factor]) -> tuple[str, ...]:
+    """The fitted groups, checked: every name in ``fit_groups`` is a group of the
+    targets, some target is fitted, and no target case sets a fitted factor itself."""
+    where = f"study file {study_file.path}"
+    groups = sorted({t.group for t in targets})
+    unknown = [g for g in study_file.fit_groups if g not in groups]
+    if unknown:
+        raise ValueError(f"{where}: fit_groups names {unknown[0]!r}, not a group of the "
+                         f"targets: the groups are {', '.join(groups)}")
+    fit_groups = study_file.fit_groups or tuple(groups)
+    names = {f.name for f in factors}
+    for t in targets:
+        clash = [item.partition("=")[0] for item in t.overrides
+                 if item.partition("=")[0].lstrip("+~") in names]
+        if clash:
+            raise ValueError(f"{where}: target case {t.case!r} sets {clash[0]}, a factor of "
+                             "the fit: a fitted parameter cannot be fixed by a case")
+    return fit_groups
 
 
 def _residuals(fit: Sequence[Target], results: Mapping[str, dict],
@@ -386,16 +411,16 @@ class _Simulator:
 
     def __init__(self, cases: Mapping[str, Case], settings: StudySettings, store: RunStore,
                  *, study_id: str, base_overrides: tuple[str, ...],
-                 group_choices: dict[str, str]) -> None:
+                 group_choices: dict[str, str], reuse: bool = True) -> None:
         self.cases, self.settings, self.store = dict(cases), settings, store
         self.study_id, self.base_overrides = study_id, base_overrides
         self.group_choices = group_choices
         self.stored: dict[str, dict] = {}
-        if store.files():
-            for row in one_per_sample(store.read(study_id)).to_dict("records"):
-                self.stored[row["run_id"]] = row
-        self.next_index = max((int(r["sample_index"]) for r in self.stored.values()),
-                              default=-1) + 1
+        rows = one_per_sample(store.read(study_id)).to_dict("records") \
+            if store.files() else []
+        if reuse:
+            self.stored = {row["run_id"]: row for row in rows}
+        self.next_index = max((int(r["sample_index"]) for r in rows), default=-1) + 1
 
     def run(self, params: Sequence[Mapping[str, float]],
             which: Sequence[str]) -> list[dict[str, dict]]:
@@ -406,7 +431,7 @@ class _Simulator:
         queued: dict[str, list[tuple[int, str]]] = {}
         for k, p in enumerate(params):
             for name in which:
-                run_id = self.cases[name].with_values(p).config_hash
+                run_id = self.cases[name].with_values(typed_row(self.cases[name], p)).config_hash
                 if run_id in self.stored:
                     out[k][name] = self.stored[run_id]
                 elif run_id in queued:
@@ -422,14 +447,17 @@ class _Simulator:
                                      base_overrides=self.base_overrides,
                                      study_id=self.study_id,
                                      group_choices=self.group_choices)
-        rows = [{"case": name, **params[k]} for k, name, _ in todo]
+        rows = [{"case": name, **typed_row(self.cases[name], params[k])}
+                for k, name, _ in todo]
+        overrides = {i: [*self.base_overrides, *_case_overrides(self.cases, row["case"]),
+                         *row_overrides({k: v for k, v in row.items() if k != "case"})]
+                     for i, row in zip(indices, rows, strict=True)}
         records = run_design(
             rows, evaluate, sample_indices=indices, n_jobs=self.settings.n_jobs,
             progress=False, backend=self.settings.executor,
             dask_address=self.settings.dask_address or None,
             on_result=lambda b: self.store.write_part(
-                _normalise(b, self.study_id, self.group_choices,
-                           lambda i: list(self.base_overrides))))
+                _normalise(b, self.study_id, self.group_choices, overrides.__getitem__)))
         for (_, _, run_id), record in zip(todo, records, strict=True):
             self.stored[run_id] = record
             for k, name in queued[run_id]:

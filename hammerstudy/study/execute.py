@@ -69,14 +69,16 @@ class StudyInterrupted(KeyboardInterrupt):
     """A design study stopped by Ctrl-C or SIGTERM after its workers were stopped and
     the finished rows stored: ``stored`` of ``total`` runs are in ``root``."""
 
-    def __init__(self, stored: int, total: int, root: Path, signal_name: str) -> None:
-        super().__init__(f"{signal_name}: {stored} of {total} runs stored in {root}")
+    def __init__(self, stored: int, total: int, root: Path, signal_name: str,
+                 unit: str = "runs") -> None:
+        super().__init__(f"{signal_name}: {stored} of {total} {unit} stored in {root}")
         self.stored, self.total, self.root, self.signal_name = stored, total, root, \
             signal_name
+        self.unit = unit
 
     def line(self) -> str:
-        return (f"interrupted ({self.signal_name}): {self.stored} of {self.total} runs "
-                f"stored in {self.root}; run the same command to resume")
+        return (f"interrupted ({self.signal_name}): {self.stored} of {self.total} "
+                f"{self.unit} stored in {self.root}; run the same command to resume")
 
 
 @dataclass

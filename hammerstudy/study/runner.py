@@ -441,6 +441,10 @@ def _loky_stream(
 _DASK_MISSING = "the dask executor needs the 'dask' extra: pip install -e '.[dask]'"
 
 
+#: How long to wait for a dask scheduler at ``study.dask_address`` [s].
+CONNECT_S = 10.0
+
+
 def _import_distributed():
     try:
         import distributed
@@ -458,7 +462,12 @@ def _dask_client(address: str | None, n_workers: int) -> Iterator[tuple[Any, int
     import dask
 
     if address is not None:
-        client = distributed.Client(address, set_as_default=False)
+        try:
+            client = distributed.Client(address, set_as_default=False, timeout=CONNECT_S)
+        except (OSError, TimeoutError) as error:  # no scheduler there: a bad address
+            raise ValueError(f"study.dask_address = {address!r}: cannot connect to a dask "
+                             f"scheduler within {CONNECT_S:g} s ({type(error).__name__})") \
+                from None
         try:
             threads = sum(client.nthreads().values())
             yield client, max(1, threads)

@@ -8,9 +8,10 @@ the composed case), stored in the run store like any design row (``sample_index`
 trial number) and told back to Optuna. The trials live in an Optuna storage: an SQLite
 database inside the store directory (``optuna.db``), or ``study.optuna_storage`` (any
 RDB URL, e.g. PostgreSQL, so that several machines share one search). Killing the job
-and running it again resumes: the trials a killed job left running are marked failed
-and replaced (their rows, where they were stored, stay in the store, which the front is
-read from).
+and running it again resumes: a trial a killed job left running gets its stored row's
+outcome where its run finished, else it is failed, marked lost and replaced by a new
+trial; the new sampler's seed moves on by the number of stored trials, so that it does
+not propose the first trials again.
 
 The nominal design (every factor at the case's own value) is the first trial, so the
 front can be read against it.
@@ -22,6 +23,8 @@ import functools
 import json
 import logging
 import math
+import socket
+import zlib
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -30,7 +33,7 @@ import numpy as np
 import pandas as pd
 
 from ..sim.case import Case
-from .design import Factor
+from .design import Factor, row_overrides
 from .execute import StudyInterrupted, _normalise, evaluate_row, one_per_sample
 from .runner import run_design
 from .search_spec import SearchSpec
@@ -45,6 +48,9 @@ log = logging.getLogger("hammerstudy")
 
 #: The Optuna database inside the store directory.
 OPTUNA_FILE = "optuna.db"
+#: Trial user attributes: the host and store that ran a trial, and a trial lost to a kill.
+OWNER_ATTR = "hammerstudy.store"
+LOST_ATTR = "hammerstudy.lost"
 
 
 def import_optuna():
@@ -61,13 +67,10 @@ class SearchRun:
 
     study_id: str
     root: Path
-    store: RunStore
-    settings: StudySettings
     study_file: StudyFile
     factors: list[Factor]
     storage_url: str
     frame: pd.DataFrame
-    nominal: dict[str, float]
 
 
 def _storage_url(settings: StudySettings, root: Path) -> str:
@@ -80,22 +83,35 @@ def open_storage(url: str):
     try:
         return optuna.storages.RDBStorage(url)
     except Exception as error:  # noqa: BLE001 - SQLAlchemy raises many kinds
-        first = str(error).strip().splitlines()[0] if str(error).strip() else type(error)
-        raise ValueError(f"study.optuna_storage = {url!r} cannot be opened: {first}") \
-            from None
+        text = str(error).strip()
+        first = text.splitlines()[0] if text else type(error).__name__
+        raise ValueError(f"study.optuna_storage = {safe_url(url)!r} cannot be opened: "
+                         f"{first}") from None
 
 
-def sampler_of(spec: SearchSpec):
-    """The Optuna sampler the study file names; constrained samplers read the
-    violations each trial records with ``Trial.set_constraint``."""
+def safe_url(url: str) -> str:
+    """``url`` with its password hidden (for reports and messages)."""
+    try:
+        from sqlalchemy.engine import make_url
+
+        return make_url(url).render_as_string(hide_password=True)
+    except Exception:  # noqa: BLE001 - not a URL SQLAlchemy can parse: leave it
+        return url
+
+
+def sampler_of(spec: SearchSpec, seed: int | None = None):
+    """The Optuna sampler the study file names (seeded with ``seed``, by default the
+    file's); constrained samplers read the violations each trial records with
+    ``Trial.set_constraint``."""
     optuna = import_optuna()
+    seed = spec.seed if seed is None else seed
     if spec.sampler == "nsga2":
-        return optuna.samplers.NSGAIISampler(seed=spec.seed, population_size=spec.population)
+        return optuna.samplers.NSGAIISampler(seed=seed, population_size=spec.population)
     if spec.sampler == "tpe":
-        return optuna.samplers.TPESampler(seed=spec.seed, multivariate=True)
+        return optuna.samplers.TPESampler(seed=seed, multivariate=True)
     if spec.sampler == "qmc":
-        return optuna.samplers.QMCSampler(seed=spec.seed, scramble=True)
-    return optuna.samplers.RandomSampler(seed=spec.seed)
+        return optuna.samplers.QMCSampler(seed=seed, scramble=True)
+    return optuna.samplers.RandomSampler(seed=seed)
 
 
 def _suggest(trial, factors: Sequence[Factor], case: Case) -> dict[str, float]:
@@ -163,39 +179,33 @@ def run_search(
             optuna.delete_study(study_name=study_id, storage=storage)
         except KeyError:
             pass
+        _discard_rows(store)  # trial numbers restart: old rows would be taken for new
     study = optuna.create_study(
         study_name=study_id, storage=storage, load_if_exists=True,
         directions=[o.direction for o in study_file.objectives],
-        sampler=sampler_of(study_file.search),
     )
-    # a trial a killed job left running gets the outcome of its stored row, when the run
-    # finished before the kill; otherwise it is failed and replaced by a new trial
-    running = study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.RUNNING,))
-    stored = {}
-    if running and store.files():
-        frame = one_per_sample(store.read(study_id))
-        stored = {int(r["sample_index"]): r for r in frame.to_dict("records")}
-    for frozen in running:
-        if frozen.number in stored:
-            trial = optuna.trial.Trial(study, frozen._trial_id)  # to set its constraints
-            _tell(study, trial, stored[frozen.number], study_file)
-        else:
-            study.tell(frozen.number, state=optuna.trial.TrialState.FAIL)
+    owner = f"{socket.gethostname()}:{root.resolve()}"
+    _reconcile_killed_trials(study, store, study_id, study_file, owner)
+    # a new sampler continues where the stored trials end (the same seed again would
+    # propose the first trials again); a shared storage mixes in the machine
+    seed = study_file.search.seed + len(study.trials)
+    if settings.optuna_storage:
+        seed += zlib.crc32(owner.encode())
+    study.sampler = sampler_of(study_file.search, seed=seed % 2**32)
     nominal = {f.name: case.numeric(f.name) for f in factors}
     if not study.trials:
         study.enqueue_trial(nominal)
     trials = settings.trials or study_file.search.trials
-    finished = (optuna.trial.TrialState.COMPLETE, optuna.trial.TrialState.FAIL)
-    done = sum(t.state in finished for t in study.get_trials(deepcopy=False))
+    done = _trials_done(study)
     if done:
         log.info("study %s: resuming, %d of %d trials done", study_id, done, trials)
     evaluate = functools.partial(evaluate_row, base_case=case, base_overrides=tuple(base_overrides),
                                  study_id=study_id, group_choices=group_choices)
-    from .design import row_overrides
-
     try:
         while done < trials:
             batch = [study.ask() for _ in range(min(study_file.search.batch, trials - done))]
+            for trial in batch:
+                trial.set_user_attr(OWNER_ATTR, owner)
             rows = [_suggest(t, factors, case) for t in batch]
             numbers = [t.number for t in batch]
 
@@ -216,10 +226,50 @@ def run_search(
             done += len(batch)
     except KeyboardInterrupt as interrupt:
         name = getattr(interrupt, "signal_name", "Ctrl-C")
-        raise StudyInterrupted(done, trials, root, name) from None
+        raise StudyInterrupted(done, trials, root, name, unit="trials") from None
     store.collect()
     frame = one_per_sample(store.read(study_id))
-    return SearchRun(study_id, root, store, settings, study_file, factors, url, frame, nominal)
+    return SearchRun(study_id, root, study_file, factors, url, frame)
+
+
+def _discard_rows(store: RunStore) -> None:
+    """Remove a search's stored rows (``force=true`` / ``resume=false``)."""
+    for path in [*store.part_paths(), store.results_path]:
+        path.unlink(missing_ok=True)
+
+
+def _reconcile_killed_trials(study, store: RunStore, study_id: str, study_file: StudyFile,
+                             owner: str) -> None:
+    """Trials a killed job of this store left running: told the outcome of their stored
+    row where the run finished before the kill, else failed and marked lost (not counted,
+    so a new trial replaces them). Trials of other machines sharing the storage are left
+    alone."""
+    optuna = import_optuna()
+    running = [t for t in study.get_trials(deepcopy=False,
+                                           states=(optuna.trial.TrialState.RUNNING,))
+               if t.user_attrs.get(OWNER_ATTR) == owner]
+    if not running:
+        return
+    stored = {}
+    if store.files():
+        frame = one_per_sample(store.read(study_id))
+        stored = {int(r["sample_index"]): r for r in frame.to_dict("records")}
+    for frozen in running:
+        trial = optuna.trial.Trial(study, frozen._trial_id)  # to set its attributes
+        if frozen.number in stored:
+            _tell(study, trial, stored[frozen.number], study_file)
+        else:
+            trial.set_user_attr(LOST_ATTR, True)
+            study.tell(trial, state=optuna.trial.TrialState.FAIL)
+
+
+def _trials_done(study) -> int:
+    """Finished trials: complete, or failed with a run (not lost to a kill)."""
+    optuna = import_optuna()
+    states = optuna.trial.TrialState
+    return sum(t.state == states.COMPLETE or (t.state == states.FAIL
+                                               and not t.user_attrs.get(LOST_ATTR))
+               for t in study.get_trials(deepcopy=False))
 
 
 def pareto_front(frame: pd.DataFrame, study_file: StudyFile) -> pd.DataFrame:
@@ -235,6 +285,8 @@ def pareto_front(frame: pd.DataFrame, study_file: StudyFile) -> pd.DataFrame:
     signs = np.array([1.0 if o.direction == "minimize" else -1.0
                       for o in study_file.objectives])
     values = feasible[[o.metric for o in study_file.objectives]].to_numpy(float) * signs
+    finite = np.isfinite(values).all(axis=1)  # what Optuna was told was a failure
+    feasible, values = feasible[finite], values[finite]
     keep = np.ones(len(values), dtype=bool)
     for i in range(len(values)):
         dominated = np.all(values <= values[i], axis=1) & np.any(values < values[i], axis=1)

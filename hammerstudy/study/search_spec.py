@@ -39,6 +39,13 @@ SAMPLERS = ("nsga2", "tpe", "random", "qmc")
 #: Row labels a constraint may test for (in)equality with a name.
 LABEL_COLUMNS = ("regime", "orbit")
 _OPERATORS = (">=", "<=", "==", "!=", ">", "<")
+#: The violation of a strict bound (``>``, ``<``) met with equality: positive, so that
+#: Optuna (feasible at <= 0) and :meth:`Constraint.holds` agree.
+STRICT_AT_BOUND = 1e-12
+#: The highest seed Optuna's samplers take.
+MAX_SEED = 2**32 - 1
+#: The most trials a search may ask for (as ``study.trials``).
+MAX_TRIALS = 1_000_000
 _CONSTRAINT = re.compile(r"^\s*([A-Za-z_][\w]*)\s*(>=|<=|==|!=|>|<)\s*(\S+)\s*$")
 
 
@@ -73,11 +80,13 @@ class Constraint:
         gap = {"<=": value - self.right, "<": value - self.right,
                ">=": self.right - value, ">": self.right - value,
                "==": abs(value - self.right), "!=": 0.0 if value != self.right else 1.0}
-        return gap[self.op] / scale
+        violation = gap[self.op] / scale
+        if self.op in (">", "<") and violation == 0.0:
+            return STRICT_AT_BOUND  # a strict bound is broken at equality
+        return violation
 
     def holds(self, row: Mapping[str, Any]) -> bool:
-        v = self.violation(row)
-        return v < 0 if self.op in (">", "<") else v <= 0
+        return self.violation(row) <= 0
 
 
 @dataclass(frozen=True)
@@ -92,6 +101,14 @@ class SearchSpec:
     population: int = 16
     #: ``study=calibrate`` only: the most least-squares iterations after the search.
     polish: int = 20
+
+
+def _labels(column: str) -> tuple[str, ...]:
+    """The values a label column takes: the regimes, or the orbit kinds."""
+    from ..sim.measure import REGIMES
+    from ..sim.orbit import ORBITS
+
+    return REGIMES if column == "regime" else ORBITS
 
 
 def parse_objectives(data: Any, where: str, *, required: bool) -> tuple[Objective, ...]:
@@ -143,6 +160,10 @@ def parse_constraints(data: Any, where: str) -> tuple[Constraint, ...]:
             if op not in ("==", "!="):
                 raise ValueError(f"{where}: constraints[{i}] = {item!r}: {left} is a label: "
                                  "compare it with == or !=")
+            labels = _labels(left)
+            if right not in labels:
+                raise ValueError(f"{where}: constraints[{i}] = {item!r}: {right!r} is not a "
+                                 f"{left}: allowed are {', '.join(labels)}")
             out.append(Constraint(left, op, right, item))
             continue
         if left not in known:
@@ -168,14 +189,15 @@ def parse_search(data: Any, where: str) -> SearchSpec:
     if unknown:
         raise ValueError(f"{where}: search: unknown field(s) {unknown}; allowed: "
                          f"{', '.join(allowed)}")
-    spec = SearchSpec(**{k: data[k] for k in data})
+    spec = SearchSpec(**data)
     if spec.sampler not in SAMPLERS:
         raise ValueError(f"{where}: search.sampler = {spec.sampler!r} is not allowed: must "
                          f"be one of {', '.join(SAMPLERS)}")
-    for name, low in (("trials", 1), ("batch", 1), ("population", 2), ("seed", 0),
-                      ("polish", 0)):
+    for name, low, high in (("trials", 1, MAX_TRIALS), ("batch", 1, MAX_TRIALS),
+                            ("population", 2, MAX_TRIALS), ("seed", 0, MAX_SEED),
+                            ("polish", 0, MAX_TRIALS)):
         value = getattr(spec, name)
-        if isinstance(value, bool) or not isinstance(value, int) or value < low:
+        if isinstance(value, bool) or not isinstance(value, int) or not low <= value <= high:
             raise ValueError(f"{where}: search.{name} = {value!r} is out of range: must be an "
-                             f"integer >= {low}")
+                             f"integer from {low} to {high}")
     return spec

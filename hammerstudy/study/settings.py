@@ -47,8 +47,8 @@ class StudySettings:
     progress: bool = declared("show a progress bar with rate and ETA")
     executor: str = declared("where the rows run", choices=("loky", "dask"))
     dask_address: str = declared("dask scheduler address (empty: a local cluster)")
-    trials: int = declared("trials of study=optimize (0: the study file's search.trials)",
-                           low=0, high=10**6)
+    trials: int = declared("search trials of study=optimize|calibrate (0: the study "
+                           "file's search.trials)", low=0, high=10**6)
     optuna_storage: str = declared("Optuna storage URL of study=optimize (empty: an SQLite "
                                    "database in the study's store directory)")
 

@@ -18,6 +18,5 @@ max_step_s: 2.0e-4
 rk4_step_s: 1.0e-6       # used by method=rk4 only
 sample_rate_hz: 100000.0 # target; made a whole number of samples per revolution
 record: measured         # steady=window series span: measured | full
-settle_tolerance: 0.02   # largest drift of a measured window that still counts as steady
 max_steps: 20000000
 max_wall_s: 60.0         # per-run wall-time limit; the run is recorded as timed out (0: none)

@@ -18,5 +18,5 @@ store_dir: outputs/studies
 progress: true
 executor: loky         # loky (local cores) | dask (study.dask_address, or a LocalCluster)
 dask_address: ""
-trials: 0              # study=optimize: trials (0: the study file's search.trials)
+trials: 0              # optimize, calibrate: trials (0: the study file's search.trials)
 optuna_storage: ""     # study=optimize: an Optuna RDB URL (empty: optuna.db in the store)
