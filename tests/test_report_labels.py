@@ -21,12 +21,12 @@ from hammerstudy.report.common import (
     column_label,
     exposure_lines,
     exposure_rows,
-    regime_map_lines,
     short_label,
     variant_label,
 )
 from hammerstudy.report.grid import grid_figure, write_grid_report
 from hammerstudy.report.morris import morris_figure, write_morris_report
+from hammerstudy.report.regime_map import regime_map_lines
 from hammerstudy.report.sobol import (
     clip_index,
     convergence_figure,
@@ -35,17 +35,15 @@ from hammerstudy.report.sobol import (
     write_sobol_report,
 )
 from hammerstudy.study.design import Factor, morris_design, sobol_design
+from hammerstudy.study.given_data import analyze_pawn, pawn_medians, regime_sensitivity
 from hammerstudy.study.runner import run_design
 from hammerstudy.study.sensitivity import (
     analyze_morris,
-    analyze_pawn,
     analyze_sobol,
     convergence,
     ishigami,
     ishigami_evaluate,
     outputs_from_records,
-    pawn_medians,
-    regime_sensitivity,
     suggest_n,
 )
 

@@ -61,6 +61,7 @@ def test_injected_failures_are_isolated_and_recorded(design, clean, tmp_path):
     assert refused.returncode == 2
     assert len(refused.stderr.strip().splitlines()) == 1
     assert "study.impute" in refused.stderr and "3 failed" in refused.stderr
+    assert "impute='mean'" not in refused.stderr  # the CLI names its own remedy only
 
     done = _run(design, tmp_path / "b", "study.impute=mean", env=faults)
     assert done.returncode == 0, done.stderr

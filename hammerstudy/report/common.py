@@ -20,8 +20,9 @@ words and units, so no axis, legend or table header shows a raw key:
   :func:`variant_label` names in words (``"6-DOF bent arm, 75 N push"``).
 
 Unknown names fall back to themselves. :data:`REGIME_STYLE` gives each regime its
-colour, marker and legend name; :func:`regime_share_lines`, :func:`regime_map_lines`
-and :func:`exposure_lines` are the sections the design and grid reports share.
+colour, marker and legend name; :func:`regime_share_lines` and :func:`exposure_lines`
+are sections the design and grid reports share (the regime map is
+:mod:`hammerstudy.report.regime_map`).
 """
 
 from __future__ import annotations
@@ -47,8 +48,7 @@ __all__ = [
     "GROUP_NAMES", "VARIANT_NAMES", "variant_label", "variant_columns",
     "REGIME_NAMES", "REGIME_MEANINGS", "ORBIT_MEANINGS", "REGIME_STYLE", "regime_style",
     "regime_guide", "EXPOSURE_CLASSES", "exposure_rows", "exposure_lines",
-    "regime_share_lines", "regime_map_lines", "regime_map_figure", "working_mask",
-    "frame_factor_columns", "design_clusters",
+    "regime_share_lines", "working_mask", "labels_of",
 ]
 
 #: Record columns that are bookkeeping, never metrics (see the runner).
@@ -471,7 +471,7 @@ def working_mask(frame: pd.DataFrame) -> pd.Series:
     return pd.Series(True, index=frame.index)
 
 
-def _labels_of(frame: pd.DataFrame, column: str) -> pd.Series:
+def labels_of(frame: pd.DataFrame, column: str) -> pd.Series:
     """The regime/orbit label of every row, ``"failed"`` for failed rows."""
     values = frame[column].astype(object) if column in frame.columns else pd.Series(
         None, index=frame.index, dtype=object)
@@ -490,7 +490,7 @@ def regime_share_lines(frame: pd.DataFrame) -> list[str]:
                                     ("orbit", ORBIT_MEANINGS, "orbit")):
         if column not in frame.columns:
             continue
-        counts = _labels_of(frame, column).value_counts()
+        counts = labels_of(frame, column).value_counts()
         order = [k for k in meanings if k in counts.index] + [
             k for k in counts.index if k not in meanings]
         rows = []
@@ -500,176 +500,6 @@ def regime_share_lines(frame: pd.DataFrame) -> list[str]:
             rows.append((name, f"`{k}`", int(counts[k]), f"{100 * counts[k] / n:.0f} %",
                          meanings.get(k, "")))
         lines += ["", *md_table((title, "label", "rows", "share", "meaning"), rows)]
-    return lines
-
-
-# --------------------------------------------------------------------------------------
-# which factors drive the regime
-# --------------------------------------------------------------------------------------
-def frame_factor_columns(frame: pd.DataFrame, factors: Iterable[str]) -> dict[str, str]:
-    """Factor name → its column in ``frame`` (the name itself or ``cfg.<name>``);
-    factors without a numeric column are left out."""
-    out = {}
-    for f in factors:
-        for col in (f, f"cfg.{f}"):
-            if col in frame.columns and pd.api.types.is_numeric_dtype(frame[col]) and not (
-                    pd.api.types.is_bool_dtype(frame[col])):
-                out[f] = col
-                break
-    return out
-
-
-def regime_map_figure(frame: pd.DataFrame, x: str, y: str, *, units: Mapping[str, str] = {}):
-    """Scatter of the rows over the factor columns ``x`` and ``y``, one colour and marker
-    per regime (failed rows as grey crosses), with a legend; returns the figure."""
-    plt = pyplot()
-    fig, ax = plt.subplots(figsize=(7.5, 5.0))
-    labels = _labels_of(frame, "regime")
-    order = [k for k in REGIME_STYLE if k in set(labels)] + sorted(
-        set(labels) - set(REGIME_STYLE))
-    for k in order:
-        sel = frame[labels == k]
-        colour, marker, name = regime_style(k)
-        hollow = marker in ("o", "s", "^", "v", "D") and k != "working"
-        ax.scatter(sel[x], sel[y], marker=marker, s=26 if k == "working" else 40,
-                   c="none" if hollow else colour, edgecolors=colour, linewidths=1.2,
-                   alpha=0.55 if k == "working" else 0.9, label=f"{name} ({len(sel)})",
-                   zorder=2 if k == "working" else 3)
-    ax.set_xlabel(column_label(x, units.get(x)))
-    ax.set_ylabel(column_label(y, units.get(y)))
-    ax.set_title("Regime of each run over the two factors that separate them best",
-                 fontsize=10)
-    ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), title="regime",
-              title_fontsize=8)
-    return fig
-
-
-def design_clusters(frame: pd.DataFrame, block: int | None) -> np.ndarray | None:
-    """The design block of every row (``sample_index // block``: the Saltelli blocks
-    of a Sobol' design, the trajectories of a Morris design), or None when the rows
-    are not the whole design in blocks of ``block``."""
-    if not block or block < 2 or len(frame) % block:
-        return None
-    idx = (frame["sample_index"].to_numpy() if "sample_index" in frame.columns
-           else np.arange(len(frame)))
-    try:
-        idx = idx.astype(int)
-    except (TypeError, ValueError):
-        return None
-    if sorted(idx.tolist()) != list(range(len(frame))):
-        return None
-    return idx // block
-
-
-def regime_map_lines(
-    out: Path,
-    frame: pd.DataFrame,
-    factors: Iterable[str],
-    *,
-    units: Mapping[str, str] | None = None,
-    clusters: Any = None,
-    png: str = "regime_map.png",
-    min_rows: int = 5,
-    seed: int | None = 0,
-    conditional: bool = False,
-    blocks: str = "design blocks",
-) -> list[str]:
-    """The "Regime map" section: the share of each regime and orbit, the factors that
-    decide whether a run reaches the working cycle (Monte Carlo filtering,
-    :func:`~hammerstudy.study.sensitivity.regime_sensitivity`) and a scatter over the
-    two strongest of them coloured by regime (``png`` in ``out``).
-
-    ``factors`` are names (``tool.speed_bpm``) or columns of ``frame``; ``units``
-    gives units of factors without a declaration; ``clusters`` (design block per row,
-    :func:`design_clusters`) makes the permutation test move whole blocks (named
-    ``blocks`` in the text: "design blocks", "trajectories"); ``conditional`` says
-    that the report has conditional indices over the working runs.
-    """
-    from ..study.sensitivity import regime_sensitivity
-
-    units = dict(units or {})
-    if frame.empty or ("regime" not in frame.columns and "status" not in frame.columns):
-        return []
-    lines = ["", "## Regime map", ""]
-    lines.append(
-        "Which regime each run ended in, and which factors decide whether it reaches the "
-        "working cycle. The indices below are computed over all runs, weak regimes "
-        "included" + ("; the conditional indices use the working runs only." if conditional
-                      else "."))
-    lines += regime_share_lines(frame)
-    ran = (frame["status"].astype(object).ne("failed") if "status" in frame.columns
-           else pd.Series(True, index=frame.index)).to_numpy(dtype=bool)
-    cols = frame_factor_columns(frame, factors)
-    working = working_mask(frame).to_numpy(dtype=bool)
-    n_w, n_o = int((working & ran).sum()), int((~working & ran).sum())
-    lines.append("")
-    if not cols:
-        lines.append("No factor columns in the rows: no regime sensitivity.")
-        return lines
-    if n_o == 0:
-        lines.append(f"Every one of the {n_w} runs that ran reached the working cycle: no "
-                     "factor changes the regime over these ranges.")
-        return lines
-    if n_w == 0:
-        lines.append(f"None of the {n_o} runs reached the working cycle: no regime "
-                     "sensitivity (nothing to compare with).")
-        return lines
-    if min(n_w, n_o) < min_rows:
-        lines.append(f"Only {min(n_w, n_o)} runs on one side of the split ({n_w} working, "
-                     f"{n_o} not): too few for a regime sensitivity (need {min_rows}).")
-        return lines
-    X = frame[list(cols.values())].to_numpy(dtype=float)
-    rs = regime_sensitivity(X, working, names=list(cols), valid=ran, clusters=clusters,
-                            seed=seed)
-    rs.assign(factor_label=[column_label(f, units.get(f)) for f in rs.index]).to_csv(
-        Path(out) / "regime_sensitivity.csv")
-    alpha = 0.05 / len(cols)
-    rows = []
-    for rank, (f, r) in enumerate(rs.iterrows(), start=1):
-        info = column_info(f, units.get(f))
-        drives = finite(r["p_value"]) and r["p_value"] < alpha
-        where = ""
-        if drives and r["median_other"] != r["median_behavioural"]:
-            where = (" (other regimes at lower values)" if r["median_other"]
-                     < r["median_behavioural"] else " (other regimes at higher values)")
-        rows.append((rank, info.name, f"`{f}`", fmt_num(r["ks"], 2),
-                     f"{r['p_value']:.2g}" if finite(r["p_value"]) else "n/a",
-                     fmt_value(r["median_behavioural"], info.unit),
-                     fmt_value(r["median_other"], info.unit),
-                     ("drives the regime" + where) if drives else ""))
-    how = (f"labels moved by whole {blocks}, whose rows share coordinates"
-           if rs.attrs.get("clustered") else "labels permuted over the rows")
-    lines += [
-        f"Regional sensitivity (Monte Carlo filtering, Hornberger & Spear 1981) of the "
-        f"regime indicator *working vs not* over the {n_w + n_o} runs that ran ({n_w} "
-        f"working, {n_o} in other regimes): for each factor, the Kolmogorov-Smirnov "
-        f"distance D between its values in the working runs and in the others (0: the "
-        f"regime does not depend on it; 1: the two groups do not overlap), and the share "
-        f"of {rs.attrs.get('num_permutations')} permutations ({how}) with a D at least as "
-        f"large (p-value). *drives the regime*: p < {alpha:.2g} (0.05 shared over the "
-        f"{len(cols)} factors). Data, with the Cramér-von Mises statistic of "
-        "`SALib.analyze.rsa`: `regime_sensitivity.csv`.",
-        "",
-        *md_table(("rank", "factor", "key", "KS distance D", "p-value", "median, working",
-                   "median, other regimes", "verdict"), rows),
-    ]
-    drivers = [f for f, r in rs.iterrows() if finite(r["p_value"]) and r["p_value"] < alpha]
-    lines.append("")
-    if drivers:
-        lines.append("**The regime is driven by** " + ", ".join(
-            f"{short_label(f)} (D = {fmt_num(rs.loc[f, 'ks'], 2)})" for f in drivers) + ".")
-    else:
-        lines.append("No factor separates the working runs from the others clearly "
-                     f"(no p < {alpha:.2g}): at this sample size the regime changes look "
-                     "scattered over the design space.")
-    top = [f for f in rs.index if finite(rs.loc[f, "ks"])][:2]
-    if len(top) == 2:
-        fig = regime_map_figure(frame, cols[top[0]], cols[top[1]],
-                                units={cols[f]: units.get(f, "") for f in top})
-        path = save_figure(fig, Path(out) / png)
-        lines += ["", f"![regime of each run over {short_label(top[0])} and "
-                      f"{short_label(top[1])}]({path.name})"]
     return lines
 
 

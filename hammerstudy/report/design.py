@@ -17,7 +17,7 @@ import numpy as np
 
 from ..sim.catalogue import known_metrics
 from ..study.execute import DesignRun, failure_summary
-from ..study.sensitivity import analyze_morris, analyze_sobol, convergence
+from ..study.sensitivity import FailedRowsError, analyze_morris, analyze_sobol, convergence
 from .common import REGIME_NAMES, check_metrics, column_label
 from .grid import write_grid_report
 from .morris import write_morris_report
@@ -118,7 +118,7 @@ def write_design_report(run: DesignRun) -> Path:
                                      conf_level=study.conf_level)
         except ValueError as error:
             raise ValueError(
-                f"Morris analysis of {run.study_id} refused: {str(error).splitlines()[0]} "
+                f"Morris analysis of {run.study_id} refused: {_reason(error)} "
                 f"({summary}); run the study again to retry the failed rows, or set "
                 "study.impute=mean|median"
             ) from error
@@ -134,7 +134,7 @@ def write_design_report(run: DesignRun) -> Path:
                                 conf_level=study.conf_level, seed=study.seed, impute=impute)
     except ValueError as error:
         raise ValueError(
-            f"Sobol analysis of {run.study_id} refused: {str(error).splitlines()[0]} "
+            f"Sobol analysis of {run.study_id} refused: {_reason(error)} "
             f"({summary}); run the study again to retry the failed rows (resume keeps "
             "the others), or set study.impute=mean|median; the rows are in "
             f"{run.store.results_path}"
@@ -152,3 +152,8 @@ def write_design_report(run: DesignRun) -> Path:
         n_base=study.n, seed=study.seed, n_failed=failed, factors=run.factors,
         extra_lines=extra, frame=frame,
     )
+
+
+def _reason(error: ValueError) -> str:
+    """What an analysis refused, without the Python-API remedy the CLI names itself."""
+    return error.fact if isinstance(error, FailedRowsError) else str(error).splitlines()[0]

@@ -21,7 +21,6 @@ from ..sim.catalogue import metric_info
 from .common import (
     column_info,
     column_label,
-    design_clusters,
     exposure_lines,
     factor_info,
     factor_lines,
@@ -32,11 +31,11 @@ from .common import (
     md_table,
     pyplot,
     regime_guide,
-    regime_map_lines,
     save_figure,
     select_rows,
     unique_slugs,
 )
+from .regime_map import design_clusters, regime_map_lines
 
 __all__ = ["write_morris_report", "morris_figure"]
 

@@ -25,7 +25,7 @@ metric:
   N for the leading factors with CI bands, and the CI half-width against N with its
   ``1/√N`` extrapolation, when a convergence frame is given);
 * the **conditional sensitivity** of the metric over the working rows only: the
-  given-data PAWN index (:func:`~hammerstudy.study.sensitivity.analyze_pawn`) with
+  given-data PAWN index (:func:`~hammerstudy.study.given_data.analyze_pawn`) with
   its CI and noise level, beside the Saltelli ``ST`` of all rows.
 
 ``sobol_indices.csv`` is the long table ``metric, factor, S1, S1_conf, ST, ST_conf,
@@ -39,9 +39,7 @@ other, S2, S2_conf`` when second-order indices were sampled and
 
 from __future__ import annotations
 
-import math
 from collections.abc import Iterable, Mapping, Sequence
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -49,28 +47,38 @@ import numpy as np
 import pandas as pd
 
 from ..sim.catalogue import metric_info
-from ..study.sensitivity import PawnIndices, SobolIndices, analyze_pawn, suggest_n
+from ..study.given_data import PawnIndices, analyze_pawn
+from ..study.sensitivity import SobolIndices
 from .common import (
-    DIGITS,
     check_metrics,
-    column_info,
     column_label,
-    design_clusters,
     exposure_lines,
     factor_info,
     factor_lines,
     finite,
     fmt_num,
-    frame_factor_columns,
     md,
     md_table,
-    pyplot,
     regime_guide,
-    regime_map_lines,
     save_figure,
     select_rows,
     unique_slugs,
     working_mask,
+)
+from .regime_map import design_clusters, frame_factor_columns, regime_map_lines
+from .sobol_figures import convergence_figure, s2_figure, sobol_bar_figure
+from .sobol_verdict import (
+    INDEX_RANGE,
+    MAX_HALF_WIDTH,
+    SobolVerdict,
+    clip_index,
+    display_index,
+    human_flags,
+    interaction_share,
+    ranked_by_st,
+    short_label_u,
+    sobol_flags,
+    sobol_verdict,
 )
 
 __all__ = [
@@ -87,10 +95,6 @@ __all__ = [
     "MIN_WORKING_ROWS",
 ]
 
-#: Estimates outside this range are flagged: estimator noise, not a property of the model.
-INDEX_RANGE = (-0.05, 1.05)
-#: CI half-widths above this are flagged: the index cannot be read to one decimal.
-MAX_HALF_WIDTH = 0.1
 #: Fewer working rows than this make the conditional (PAWN) indices a rough guide only.
 MIN_WORKING_ROWS = 50
 #: Below this many working rows no conditional indices are computed.
@@ -103,189 +107,12 @@ CLIP_NOTE = (
 
 
 # --------------------------------------------------------------------------------------
-# flags and clipping
-# --------------------------------------------------------------------------------------
-def sobol_flags(value: float, conf: float, index: str) -> list[str]:
-    """Machine flags of one index estimate: ``<index>_ci_includes_0``,
-    ``<index>_ci_below_0``, ``<index>_negative``, ``<index>_out_of_range`` (outside
-    :data:`INDEX_RANGE`), ``<index>_wide_ci`` (half-width above
-    :data:`MAX_HALF_WIDTH`), ``<index>_undefined``."""
-    if not finite(value):
-        return [f"{index}_undefined"]
-    flags = []
-    if finite(conf):
-        lo, hi = value - abs(conf), value + abs(conf)
-        if lo <= 0.0 <= hi:
-            flags.append(f"{index}_ci_includes_0")
-        elif hi < 0.0:
-            flags.append(f"{index}_ci_below_0")
-    if value < 0.0:
-        flags.append(f"{index}_negative")
-    if not INDEX_RANGE[0] <= value <= INDEX_RANGE[1]:
-        flags.append(f"{index}_out_of_range")
-    if finite(conf) and abs(conf) > MAX_HALF_WIDTH:
-        flags.append(f"{index}_wide_ci")
-    return flags
-
-
-def clip_index(value: float) -> tuple[float, bool]:
-    """``(value clipped to [0, 1], whether it was clipped)``; NaN stays NaN. The tables
-    and the charts show the clipped value."""
-    if not finite(value):
-        return math.nan, False
-    v = float(value)
-    shown = min(max(v, 0.0), 1.0)
-    return shown, shown != v
-
-
-def interaction_share(s1: Iterable[float]) -> float:
-    """``1 − ΣS1`` with each ``S1`` clipped at 0 (NaN if any ``S1`` is undefined)."""
-    s1 = np.asarray(list(s1), dtype=float)
-    if s1.size == 0 or not np.all(np.isfinite(s1)):
-        return math.nan
-    return float(1.0 - np.clip(s1, 0.0, None).sum())
-
-
-def _ranked(table: pd.DataFrame) -> pd.DataFrame:
-    return table.sort_values("ST", ascending=False, kind="stable", na_position="last")
-
-
-def _display_index(value: float, conf: float, footnotes: list[str], label: str) -> str:
-    if not finite(value):
-        return "n/a"
-    shown, clipped = clip_index(value)
-    text = fmt_num(shown)
-    if clipped:
-        footnotes.append(f"{label} = {float(value):.{DIGITS}f}")
-        text += "†"
-    return f"{text} ± {fmt_num(conf)}"
-
-
-def _human_flags(flags: list[str]) -> str:
-    parts = []
-    lo, hi = INDEX_RANGE
-    for ix in ("S1", "ST"):
-        if f"{ix}_undefined" in flags:
-            parts.append(f"{ix}: undefined")
-        if f"{ix}_ci_includes_0" in flags:
-            parts.append(f"{ix}: CI includes 0")
-        if f"{ix}_ci_below_0" in flags:
-            parts.append(f"{ix}: CI below 0 (estimator trouble)")
-        if f"{ix}_out_of_range" in flags:
-            parts.append(f"{ix}: outside [{lo:g}, {hi:g}]")
-        if f"{ix}_wide_ci" in flags:
-            parts.append(f"{ix}: CI ± > {MAX_HALF_WIDTH:g}")
-    return "; ".join(parts)
-
-
-# --------------------------------------------------------------------------------------
-# verdict: converged, or which N it needs
-# --------------------------------------------------------------------------------------
-@dataclass
-class SobolVerdict:
-    """Whether the indices of one metric can be trusted at this ``N``.
-
-    ``converged`` is False when an index lies outside :data:`INDEX_RANGE`, a CI
-    half-width exceeds :data:`MAX_HALF_WIDTH`, or an ``ST`` moved by more than its CI
-    between the last two ``N`` of the convergence curve; ``suggested_n`` is then the
-    power of two at which the largest half-width would fall to 0.1 (``1/√N``
-    scaling); ``None`` when converged or undefined. ``text`` is the report's line.
-    """
-
-    metric: str
-    converged: bool | None
-    n_base: int
-    max_half_width: float
-    suggested_n: int | None
-    reasons: list[str] = field(default_factory=list)
-    text: str = ""
-
-
-def sobol_verdict(
-    r: SobolIndices,
-    conv: pd.DataFrame | None = None,
-    *,
-    units: Mapping[str, str] | None = None,
-    target: float = MAX_HALF_WIDTH,
-) -> SobolVerdict:
-    """The verdict on the indices ``r`` (and, if given, their convergence frame)."""
-    units = dict(units or {})
-    t = r.table
-    n = int(r.n_base)
-    vals = t[["S1", "ST"]].to_numpy(dtype=float)
-    if not np.isfinite(vals).any():
-        return SobolVerdict(r.output, None, n, math.nan, None, [],
-                            "no verdict: the indices are undefined (e.g. a constant output).")
-    confs = t[["S1_conf", "ST_conf"]].abs()
-    stacked = confs.stack()
-    stacked = stacked[np.isfinite(stacked.to_numpy(dtype=float))]
-    h = float(stacked.max()) if len(stacked) else math.nan
-    where = ""
-    if len(stacked):
-        fac, col = stacked.idxmax()
-        where = f"{col[:2]} of {short_label_u(fac, units)}"
-    reasons = []
-    if finite(h) and h > target:
-        reasons.append(f"the largest CI half-width is ± {fmt_num(h, 2)} ({where}), above "
-                       f"{target:g}")
-    lo, hi = INDEX_RANGE
-    outside = [f"{ix} of {short_label_u(f, units)} = {fmt_num(row[ix])}"
-               for f, row in t.iterrows() for ix in ("S1", "ST")
-               if finite(row[ix]) and not lo <= row[ix] <= hi]
-    if outside:
-        reasons.append(f"{len(outside)} estimate{'s' if len(outside) > 1 else ''} outside "
-                       f"[{lo:g}, {hi:g}] ({', '.join(outside[:4])}"
-                       + (", …" if len(outside) > 4 else "") + ")")
-    moving_text = ""
-    if conv is not None and len(conv):
-        ns = sorted(conv["n"].unique())
-        if len(ns) >= 2:
-            a, b = ns[-2], ns[-1]
-            prev = conv[conv["n"] == a].set_index("factor")
-            last = conv[conv["n"] == b].set_index("factor")
-            common = [f for f in last.index if f in prev.index]
-            delta = (last.loc[common, "ST"] - prev.loc[common, "ST"]).abs()
-            moving = [f for f in common if finite(delta[f])
-                      and delta[f] > abs(last.loc[f, "ST_conf"])]
-            if moving:
-                reasons.append(
-                    f"ST still moves by more than its CI from N = {a} to N = {b} ("
-                    + ", ".join(f"{short_label_u(f, units)}: {fmt_num(delta[f], 2)}"
-                                for f in moving[:4]) + (", …" if len(moving) > 4 else "") + ")")
-            else:
-                moving_text = (f", and no ST moved by more than its CI from N = {a} to "
-                               f"N = {b}")
-    if reasons:
-        x = suggest_n(n, h, target)
-        text = (f"**not converged: raise study.n to about {x}** (now N = {n}): "
-                + "; ".join(reasons) + f". CI half-widths shrink as 1/√N, so ± {target:g} "
-                f"needs N ≈ {x}.")
-        if x > 64 * n:
-            text += (" An extrapolation this far is rough: CIs this wide usually come from a "
-                     "few outlying runs (see the regime map and the conditional indices), "
-                     "and they shrink faster once those are resolved.")
-        return SobolVerdict(r.output, False, n, h, x, reasons, text)
-    text = (f"**converged** at N = {n}: every CI half-width ≤ {target:g} (largest "
-            f"± {fmt_num(h, 2)}), every estimate within [{lo:g}, {hi:g}]")
-    if moving_text:
-        text += moving_text + "."
-    else:
-        text += "; no convergence curve was computed, so the stability with N is not checked."
-    return SobolVerdict(r.output, True, n, h, None, [], text)
-
-
-def short_label_u(name: str, units: Mapping[str, str]) -> str:
-    info = column_info(name, units.get(name))
-    return info.name
-
-
-# --------------------------------------------------------------------------------------
 # long tables
 # --------------------------------------------------------------------------------------
 def _sobol_long(results: Mapping[str, SobolIndices], units: Mapping[str, str]) -> pd.DataFrame:
     recs = []
     for metric, r in results.items():
-        for fac, row in _ranked(r.table).iterrows():
+        for fac, row in ranked_by_st(r.table).iterrows():
             flags = sobol_flags(row["S1"], row["S1_conf"], "S1") + sobol_flags(
                 row["ST"], row["ST_conf"], "ST"
             )
@@ -319,174 +146,12 @@ def _s2_long(results: Mapping[str, SobolIndices]) -> pd.DataFrame:
     return pd.DataFrame(recs, columns=["metric", "factor", "other", "S2", "S2_conf"])
 
 
-# --------------------------------------------------------------------------------------
-# figures
-# --------------------------------------------------------------------------------------
-def _clipped_bars(values: pd.Series, confs: pd.Series) -> tuple[np.ndarray, np.ndarray, list]:
-    shown, err, clipped = [], [[], []], []
-    for v, c in zip(values, confs, strict=True):
-        s, cl = clip_index(v)
-        c = abs(float(c)) if finite(c) else 0.0
-        if not finite(s):
-            s, c = 0.0, 0.0
-        shown.append(s)
-        clipped.append(cl)
-        err[0].append(s - max(s - c, 0.0))
-        err[1].append(min(s + c, 1.0) - s)
-    return np.asarray(shown), np.asarray(err), clipped
-
-
-def sobol_bar_figure(r: SobolIndices, metric: str, *, units: Mapping[str, str] | None = None):
-    """S1 and ST bars per factor (largest ST at the top) with CI error bars, clipped to
-    [0, 1] exactly as the table shows them (``†`` marks a clipped estimate); returns
-    the figure."""
-    plt = pyplot()
-    units = dict(units or {})
-    t = _ranked(r.table).iloc[::-1]  # largest ST at the top
-    names = [column_label(str(n), units.get(str(n))) for n in t.index]
-    y = np.arange(len(names))
-    h = 0.38
-    fig, ax = plt.subplots(figsize=(8.5, 1.4 + 0.55 * len(names)))
-    any_clipped = False
-    for col, off, label, colour in (("S1", h / 2, "S1 (first order: alone)", "tab:blue"),
-                                    ("ST", -h / 2, "ST (total: with interactions)",
-                                     "tab:orange")):
-        shown, err, clipped = _clipped_bars(t[col], t[f"{col}_conf"])
-        ax.barh(y + off, shown, h, xerr=err, capsize=3, label=label, color=colour,
-                error_kw={"elinewidth": 1.0})
-        for yi, s, cl in zip(y + off, shown, clipped, strict=True):
-            if cl:
-                any_clipped = True
-                ax.text(s + 0.01, yi, "†", va="center", ha="left", fontsize=10,
-                        color="crimson")
-    ax.set_xlim(0.0, 1.05)
-    ax.set_yticks(y, names)
-    ax.set_xlabel(f"Sobol' index: share of the variance of {metric_info(metric).label} "
-                  f"(error bars: {100 * r.conf_level:.0f}% bootstrap CI, cut at 0 and 1)")
-    ax.set_title(f"{column_label(metric)}: Sobol' indices (N = {r.n_base}, {r.n_rows} runs)",
-                 fontsize=11)
-    ax.grid(True, axis="x", alpha=0.3)
-    ax.legend(fontsize=8, loc="lower right")
-    if any_clipped:
-        fig.text(0.01, 0.005, "† estimate outside [0, 1] drawn clipped, as in the table; raw "
-                 "value in sobol_indices.csv", fontsize=7, color="crimson", ha="left",
-                 va="bottom")
-    return fig
-
-
-def _s2_figure(r: SobolIndices, metric: str, units: Mapping[str, str]):
-    plt = pyplot()
-    assert r.S2 is not None and r.S2_conf is not None
-    names = [column_label(str(n), units.get(str(n))) for n in r.S2.index]
-    D = len(names)
-    m = np.asarray(r.S2, dtype=float).copy()
-    c = np.asarray(r.S2_conf, dtype=float)
-    mask = ~np.triu(np.ones((D, D), dtype=bool), k=1)
-    m[mask] = np.nan
-    vmax = np.nanmax(np.abs(m)) if np.any(np.isfinite(m)) else 1.0
-    vmax = max(float(vmax), 0.05)
-    size = 3.5 + 0.9 * D
-    fig, ax = plt.subplots(figsize=(size + 1.2, size))
-    im = ax.imshow(np.ma.masked_invalid(m), cmap="RdBu_r", vmin=-vmax, vmax=vmax)
-    ax.set_xticks(range(D), names, rotation=45, ha="right")
-    ax.set_yticks(range(D), names)
-    if D <= 10:
-        for i in range(D):
-            for j in range(i + 1, D):
-                if not np.isfinite(m[i, j]):
-                    continue
-                ci0 = abs(m[i, j]) <= abs(c[i, j]) if np.isfinite(c[i, j]) else False
-                ax.text(
-                    j,
-                    i,
-                    f"{m[i, j]:.2f}\n±{c[i, j]:.2f}",
-                    ha="center",
-                    va="center",
-                    fontsize=8,
-                    color=("0.45" if ci0 else "k")
-                    if abs(m[i, j]) < 0.6 * vmax
-                    else ("0.85" if ci0 else "w"),
-                    fontstyle="italic" if ci0 else "normal",
-                )
-    fig.colorbar(im, ax=ax, label="S2, second-order index (grey italics: CI includes 0)")
-    ax.set_title(f"{column_label(metric)}: second-order indices S2 (pair interactions)",
-                 fontsize=10)
-    return fig
-
-
-def convergence_figure(
-    conv: pd.DataFrame,
-    metric: str,
-    conf_level: float,
-    *,
-    units: Mapping[str, str] | None = None,
-    top: int = 3,
-    target: float = MAX_HALF_WIDTH,
-):
-    """Left: ST against N, the ``top`` leading factors (by the last ST) as thick lines
-    with CI bands, the others as thin grey lines. Right: the largest CI half-width of
-    S1 and ST against N, with its ``1/√N`` extrapolation to ``target``. Returns the
-    figure."""
-    plt = pyplot()
-    units = dict(units or {})
-    fig, (ax, ax2) = plt.subplots(1, 2, figsize=(12.5, 4.8),
-                                  gridspec_kw={"width_ratios": [1.5, 1.0]})
-    last = conv[conv["n"] == conv["n"].max()].sort_values("ST", ascending=False)
-    order = list(dict.fromkeys([*last["factor"], *conv["factor"]]))
-    ns = sorted(conv["n"].unique())
-    for k, fac in enumerate(order):
-        g = conv[conv["factor"] == fac].sort_values("n")
-        if k < top:
-            colour = f"C{k % 10}"
-            ax.plot(g["n"], g["ST"], "o-", color=colour, ms=4, lw=2,
-                    label=column_label(str(fac), units.get(str(fac))))
-            ax.fill_between(g["n"], g["ST"] - g["ST_conf"].abs(), g["ST"] + g["ST_conf"].abs(),
-                            color=colour, alpha=0.18, lw=0)
-        else:
-            ax.plot(g["n"], g["ST"], "-", color="0.6", lw=0.8,
-                    label="other factors (no band)" if k == top else None)
-    ax.set_xscale("log", base=2)
-    ax.set_xticks(ns, [str(int(n)) for n in ns])
-    ax.axhline(0.0, color="k", lw=0.8)
-    ax.set_xlabel("N, base samples (the first N of the design)")
-    ax.set_ylabel(f"ST of {metric_info(metric).label}")
-    ax.set_title(f"{column_label(metric)}: ST against N (bands: {100 * conf_level:.0f}% CI, "
-                 f"top {min(top, len(order))})", fontsize=10)
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=7, loc="best")
-
-    w = conv.assign(S1_h=conv["S1_conf"].abs(), ST_h=conv["ST_conf"].abs())
-    hw = w.groupby("n")[["S1_h", "ST_h"]].max()
-    ax2.plot(hw.index, hw["ST_h"], "o-", color="tab:orange", label="largest ST ±")
-    ax2.plot(hw.index, hw["S1_h"], "s-", color="tab:blue", label="largest S1 ±")
-    h_last = float(np.nanmax(hw.iloc[-1].to_numpy(dtype=float)))
-    n_last = int(hw.index[-1])
-    xs = [n_last]
-    if finite(h_last) and h_last > target:
-        n_need = suggest_n(n_last, h_last, target)
-        xs = [n_last, n_need]
-        grid = np.geomspace(n_last, n_need, 20)
-        ax2.plot(grid, h_last * np.sqrt(n_last / grid), "k--", lw=1,
-                 label=f"1/√N from N = {n_last} → N ≈ {n_need}")
-        ax2.plot([n_need], [h_last * math.sqrt(n_last / n_need)], "k*", ms=10)
-    ax2.axhline(target, color="crimson", lw=1, ls=":", label=f"target ± {target:g}")
-    ax2.set_xscale("log", base=2)
-    ax2.set_yscale("log")
-    ticks = sorted(set([*ns, *xs]))
-    ax2.set_xticks(ticks, [str(int(n)) for n in ticks])
-    ax2.set_xlabel("N, base samples")
-    ax2.set_ylabel("CI half-width (largest over the factors)")
-    ax2.set_title("CI half-width against N", fontsize=10)
-    ax2.grid(True, which="both", alpha=0.3)
-    ax2.legend(fontsize=7, loc="best")
-    return fig
-
 
 # --------------------------------------------------------------------------------------
 # text
 # --------------------------------------------------------------------------------------
 def _most_influential(t: pd.DataFrame, units: Mapping[str, str]) -> str:
-    t = _ranked(t)
+    t = ranked_by_st(t)
     t = t[np.isfinite(t["ST"].to_numpy(dtype=float))]
     if t.empty:
         return "most influential: undefined (indices are NaN, e.g. a constant output)."
@@ -622,7 +287,7 @@ def _conditional_lines(
         if finite(row["PAWN"]) and finite(noise) and row["PAWN"] <= noise:
             flag = "within the noise"
         s = st.loc[fac] if fac in st.index else None
-        st_text = "n/a" if s is None else _display_index(s["ST"], s["ST_conf"], [], "")
+        st_text = "n/a" if s is None else display_index(s["ST"], s["ST_conf"], [], "")
         rows.append((rank, short_label_u(fac, units), f"`{fac}`",
                      f"{fmt_num(row['PAWN'])} ± {fmt_num(row['PAWN_conf'])}",
                      fmt_num(noise, 2), st_text, flag))
@@ -630,7 +295,7 @@ def _conditional_lines(
                              "noise level", f"ST ± CI (Saltelli, {r.n_rows} runs)", "flag"),
                             rows)]
     top_p = [f for f in pw.table.index if finite(pw.table.loc[f, "PAWN"])]
-    top_s = [f for f in _ranked(st).index if finite(st.loc[f, "ST"])]
+    top_s = [f for f in ranked_by_st(st).index if finite(st.loc[f, "ST"])]
     if top_p and top_s:
         if top_p[0] == top_s[0]:
             lines += ["", f"Both methods rank {short_label_u(top_p[0], units)} first."]
@@ -782,7 +447,7 @@ def write_sobol_report(
     vrows = []
     for m, r in results.items():
         v = verdicts[m]
-        t = _ranked(r.table)
+        t = ranked_by_st(r.table)
         t = t[np.isfinite(t["ST"].to_numpy(dtype=float))]
         lead = (f"{short_label_u(t.index[0], units)} (ST {fmt_num(clip_index(t['ST'].iloc[0])[0])})"
                 if len(t) else "n/a")
@@ -808,7 +473,7 @@ def write_sobol_report(
             lines += [f"`{m}`" + (f": {info.description}." if info.description else ""), ""]
         lines.append(verdicts[m].text)
         lines.append("")
-        t = _ranked(r.table)
+        t = ranked_by_st(r.table)
         footnotes: list[str] = []
         rows = []
         for rank, (fac, row) in enumerate(t.iterrows(), start=1):
@@ -821,9 +486,9 @@ def write_sobol_report(
                     rank,
                     column_label(fac, units.get(fac)),
                     f"`{fac}`",
-                    _display_index(row["S1"], row["S1_conf"], footnotes, f"{fl} S1"),
-                    _display_index(row["ST"], row["ST_conf"], footnotes, f"{fl} ST"),
-                    _human_flags(flags),
+                    display_index(row["S1"], row["S1_conf"], footnotes, f"{fl} S1"),
+                    display_index(row["ST"], row["ST_conf"], footnotes, f"{fl} ST"),
+                    human_flags(flags),
                 )
             )
         lines += md_table(("rank", "factor", "key", "S1 ± CI", "ST ± CI", "flag"), rows)
@@ -847,7 +512,7 @@ def write_sobol_report(
         if footnotes:
             lines += ["", "*Chart: bars clipped to [0, 1] like the table (†).*"]
         if r.S2 is not None and r.S2_conf is not None:
-            heat = save_figure(_s2_figure(r, m, units), out / f"s2_{slug}.png")
+            heat = save_figure(s2_figure(r, m, units), out / f"s2_{slug}.png")
             lines += ["", _s2_line(s2[s2["metric"] == m], units), "",
                       f"![{md(heading)}: S2]({heat.name})"]
         if m in convergence:
