@@ -23,6 +23,9 @@ def test_report_writes_the_csv_and_one_diagram_per_metric(tmp_path):
          "--metrics", "handle_acc_hw_rms_m_s2,blow_energy_j"],
         cwd=tmp_path, capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr[-2000:]
+    with (out / "continuation.csv").open() as handle:
+        header = next(csv.reader(handle))
+    assert len(header) == len(set(header)), "a column written twice"
     rows = list(csv.DictReader((out / "continuation.csv").open()))
     assert [r["direction"] for r in rows].count("up") >= 3
     assert [r["direction"] for r in rows].count("down") >= 3

@@ -26,7 +26,7 @@ from hammerstudy.report.common import (
 )
 from hammerstudy.report.grid import grid_figure, write_grid_report
 from hammerstudy.report.morris import morris_figure, write_morris_report
-from hammerstudy.report.regime_map import regime_map_lines
+from hammerstudy.report.regime_map import regime_map_figure, regime_map_lines
 from hammerstudy.report.sobol import (
     clip_index,
     convergence_figure,
@@ -208,6 +208,35 @@ def test_grid_report_with_several_variants_and_categorical_axis(tmp_path):
     ticks = [t.get_text() for t in fig.axes[0].get_xticklabels()]
     assert "6-DOF bent arm, 75 N push" in ticks
     _close(fig)
+
+
+def test_grid_regime_map_over_two_factors_one_panel_per_variant(tmp_path):
+    frame = _sweep_frame()
+    frame["cfg.tool.orifice_diameter_m"] = [0.004, 0.005] * 3 + [0.004]
+    path = write_grid_report(tmp_path, frame,
+                             factors=["cfg.tool.speed_bpm", "cfg.tool.orifice_diameter_m"],
+                             metrics=["handle_acc_hw_rms_m_s2"], variant="group.hav",
+                             title="g")
+    text = path.read_text()
+    assert "![regime of each run over blow rate and " in text
+    assert (tmp_path / "regime_map.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    # one panel per hand-arm variant, each naming it; the sealed run only on its own
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2)
+    for ax, hav in zip(axes, ("adewusi_6dof_p75", "none"), strict=True):
+        regime_map_figure(frame[frame["group.hav"] == hav], "cfg.tool.speed_bpm",
+                          "cfg.tool.orifice_diameter_m", ax=ax, title=hav)
+    legends = [[t.get_text() for t in ax.get_legend().get_texts()] for ax in axes]
+    assert not any("sealed" in t for t in legends[0])
+    assert any("sealed" in t and "(1)" in t for t in legends[1])
+    assert axes[0].get_xlabel() == "blow rate [bpm]"
+    _close(fig)
+    # one numeric factor only: no map (the line plots mark the regimes)
+    one = tmp_path / "one"
+    write_grid_report(one, frame, factors=["cfg.tool.speed_bpm"],
+                      metrics=["handle_acc_hw_rms_m_s2"], variant="group.hav")
+    assert not (one / "regime_map.png").exists()
 
 
 def test_sweep_report_plots_blow_energy_and_impact_power(tmp_path):

@@ -508,3 +508,19 @@ def test_export_replaces_a_failure_that_was_rerun(tmp_path, monkeypatch):
     assert runs["tags.status"].iloc[0] == "ok" and runs["status"].iloc[0] == "FINISHED"
     third = cli(tmp_path, "export", "--mlflow", uri, "outputs")
     assert "0 new, 0 updated, 1 already there" in third.stdout
+
+
+@pytest.mark.slow
+def test_export_shows_progress_when_asked(tree, tmp_path, monkeypatch, capsys):
+    """At a terminal the export shows a bar over the rows (the CLI asks for it when
+    stderr is a TTY); the rows exported are the same."""
+    from hammerstudy.app.runs import export_to_mlflow, tracking_uri
+    from hammerstudy.report.runs import open_store
+
+    monkeypatch.setenv("MLFLOW_ALLOW_FILE_STORE", "true")
+    uri = tracking_uri(str(tmp_path / "mlruns"))
+    summary = export_to_mlflow(uri, [open_store(tree.study)], experiment="bar",
+                               progress=True)
+    err = capsys.readouterr().err
+    assert "export to MLflow" in err and "4/4" in err
+    assert summary.experiments["bar"]["new"] == 4

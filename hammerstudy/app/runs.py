@@ -217,7 +217,9 @@ def _cmd_export(args: argparse.Namespace) -> int:
     stores = [open_store(p) for p in find_store_dirs(root)]
     if not any(len(s.frame) for s in stores):
         raise UsageError(f"no stored runs under {args.directory} to export")
-    summary = export_to_mlflow(uri, stores, experiment=args.experiment)
+    # a bar for people at a terminal; a pipe or a log gets the summary lines only
+    summary = export_to_mlflow(uri, stores, experiment=args.experiment,
+                               progress=sys.stderr.isatty())
     for name, counts in summary.experiments.items():
         print(f"experiment {name!r}: {counts['new']} new, {counts['updated']} updated, "
               f"{counts['skipped']} already there")
@@ -568,11 +570,14 @@ def _newer(row: pd.Series, run) -> bool:
     return _rank(row) > exported
 
 
-def export_to_mlflow(uri: str, stores: Sequence[Store], *, experiment: str | None = None
-                     ) -> ExportSummary:
+def export_to_mlflow(uri: str, stores: Sequence[Store], *, experiment: str | None = None,
+                     progress: bool = False) -> ExportSummary:
     """Every row of ``stores`` as one MLflow run at the tracking ``uri`` (see the
-    module docstring for the mapping and the idempotence rule). Imports MLflow here,
-    so the rest of the module works without it."""
+    module docstring for the mapping and the idempotence rule), with a progress bar on
+    stderr when ``progress``. Imports MLflow here, so the rest of the module works
+    without it."""
+    from ..study.runner import Progress
+
     MlflowClient, Metric, Param, RunTag, ViewType = _import_mlflow(uri)
     from ..results import config_columns, group_columns, metric_columns
     # one row per key over every store, by the store's own rule (success, then latest)
@@ -587,6 +592,7 @@ def export_to_mlflow(uri: str, stores: Sequence[Store], *, experiment: str | Non
         by_experiment.setdefault(experiment or str(row["study_id"]), []).append((store, row))
 
     summary = ExportSummary(uri)
+    bar = Progress(len(rows), progress, "export to MLflow")
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", module=r"mlflow(\.|$)")
         client = MlflowClient(tracking_uri=uri)
@@ -599,6 +605,7 @@ def export_to_mlflow(uri: str, stores: Sequence[Store], *, experiment: str | Non
                 client.delete_run(run_id)
             columns_of: dict[int, dict[str, list[str]]] = {}
             for store, row in items:
+                bar.update(1)
                 old = done.get(_key(row))
                 if old is not None and not _newer(row, old):
                     counts["skipped"] += 1
@@ -619,6 +626,7 @@ def export_to_mlflow(uri: str, stores: Sequence[Store], *, experiment: str | Non
                     counts["updated"] += 1
                 else:
                     counts["new"] += 1
+    bar.close()
     return summary
 
 

@@ -36,12 +36,13 @@ def _multipliers_text(mu: np.ndarray) -> str:
 def write_csv(points: Sequence[BranchPoint], key: str, path: Path) -> Path:
     """One row per point: sweep, parameter value, orbit, regime, stability, what
     happened since the previous point, the multipliers and every metric."""
-    metrics = sorted({m for p in points for m in p.metrics})
+    front = ["direction", "step", key, "period_revs", "orbit", "regime", "stable",
+             "bifurcation", "max_floquet_modulus", "floquet_multipliers", "note"]
+    # period_revs and max_floquet_modulus are metrics too: one column each
+    metrics = sorted({m for p in points for m in p.metrics} - set(front))
     with path.open("w", newline="") as handle:
         writer = csv.writer(handle)
-        writer.writerow(["direction", "step", key, "period_revs", "orbit", "regime", "stable",
-                         "bifurcation", "max_floquet_modulus", "floquet_multipliers", "note",
-                         *metrics])
+        writer.writerow([*front, *metrics])
         step = 0
         last_direction = None
         for p in points:

@@ -52,6 +52,7 @@ from .common import (
     unique_slugs,
     variant_label,
 )
+from .regime_map import regime_map_figure
 
 __all__ = ["write_grid_report", "grid_figure", "MAX_VERDICT_LINES"]
 
@@ -253,6 +254,44 @@ def _verdict_lines(
     return lines
 
 
+#: A grid's regime map draws one panel per variant, up to this many.
+MAX_MAP_PANELS = 6
+
+
+def _regime_map_lines(out: Path, frame: pd.DataFrame, factors: Sequence[str],
+                      vcols: Sequence[str]) -> list[str]:
+    """The grid's regime map: every run (failed ones as grey crosses) over the first two
+    numeric swept factors, coloured by regime, one panel per variant; ``[]`` when the
+    grid has fewer than two numeric factors (the line plots mark the regimes then)."""
+    numeric = [f for f in factors if _is_numeric_axis(frame[f])]
+    if len(numeric) < 2 or "regime" not in frame.columns:
+        return []
+    x, y = numeric[:2]
+    if vcols:
+        keys = frame[list(vcols)].astype(object).where(frame[list(vcols)].notna(), "none")
+        combos = list(dict.fromkeys(keys.itertuples(index=False, name=None)))
+        if len(combos) > MAX_MAP_PANELS:
+            return ["", f"No regime map: {len(combos)} variants, more panels than "
+                        f"{MAX_MAP_PANELS}; the line plots mark each run's regime."]
+        panels = [(_variant_names(vcols, c), (keys == pd.Series(c, index=list(vcols))).all(
+            axis=1)) for c in combos]
+    else:
+        panels = [("all runs", pd.Series(True, index=frame.index))]
+    fig, axes = pyplot().subplots(1, len(panels), figsize=(7.5 * len(panels), 5.0),
+                                  squeeze=False)
+    for ax, (name, mask) in zip(axes[0], panels, strict=True):
+        regime_map_figure(frame[mask], x, y, ax=ax, title=f"Regime of each run: {name}")
+    fig.tight_layout()
+    path = save_figure(fig, out / "regime_map.png")
+    lines = ["", f"![regime of each run over {short_label(x)} and {short_label(y)}]"
+                 f"({path.name})"]
+    rest = [f for f in factors if f not in (x, y)]
+    if rest:
+        lines += ["", "Runs that differ only in " + ", ".join(named(f) for f in rest)
+                  + " share a point of the map; the line plots separate them."]
+    return lines
+
+
 def write_grid_report(
     out_dir: Path | str,
     frame: pd.DataFrame,
@@ -280,7 +319,8 @@ def write_grid_report(
     (one line per combination of the other factors), ``"band"`` (mean over them with a
     min–max band) or ``"auto"`` (lines when there are at most ``max_lines``
     combinations, else band). Writes ``grid_<metric>__<factor>.png``,
-    ``grid_summary.csv`` and ``report.md``; returns the path of ``report.md``.
+    ``regime_map.png`` (with two numeric swept factors or more), ``grid_summary.csv``
+    and ``report.md``; returns the path of ``report.md``.
     """
     if not isinstance(frame, pd.DataFrame):
         raise ValueError(f"frame: expected a pandas DataFrame, got {type(frame).__name__}")
@@ -380,6 +420,7 @@ def write_grid_report(
     if "regime" in frame.columns or "orbit" in frame.columns:
         lines += ["", "## Regimes", "", "The regime and orbit label of every run (failed runs "
                   "have none):", *regime_share_lines(frame)]
+        lines += _regime_map_lines(out, frame, factors, vcols)
     if vcols:
         keys = frame[vcols].astype(object).where(frame[vcols].notna(), "none")
         groups = [("all runs", pd.Series(True, index=frame.index))]

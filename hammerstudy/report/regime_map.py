@@ -53,11 +53,15 @@ def frame_factor_columns(frame: pd.DataFrame, factors: Iterable[str]) -> dict[st
     return out
 
 
-def regime_map_figure(frame: pd.DataFrame, x: str, y: str, *, units: Mapping[str, str] = {}):
+def regime_map_figure(frame: pd.DataFrame, x: str, y: str, *, units: Mapping[str, str] = {},
+                      title: str = "Regime of each run over the two factors that separate "
+                      "them best", ax: Any = None):
     """Scatter of the rows over the factor columns ``x`` and ``y``, one colour and marker
-    per regime (failed rows as grey crosses), with a legend; returns the figure."""
-    plt = pyplot()
-    fig, ax = plt.subplots(figsize=(7.5, 5.0))
+    per regime (failed rows as grey crosses), with a legend; returns the figure (drawn
+    into ``ax`` when given)."""
+    if ax is None:
+        _, ax = pyplot().subplots(figsize=(7.5, 5.0))
+    fig = ax.figure
     labels = labels_of(frame, "regime")
     order = [k for k in REGIME_STYLE if k in set(labels)] + sorted(
         set(labels) - set(REGIME_STYLE))
@@ -65,14 +69,15 @@ def regime_map_figure(frame: pd.DataFrame, x: str, y: str, *, units: Mapping[str
         sel = frame[labels == k]
         colour, marker, name = regime_style(k)
         hollow = marker in ("o", "s", "^", "v", "D") and k != "working"
+        # a line marker ("x", "+") has no face: its colour is its only colour
+        paint = ({"c": colour} if marker in ("x", "+") else
+                 {"c": "none" if hollow else colour, "edgecolors": colour})
         ax.scatter(sel[x], sel[y], marker=marker, s=26 if k == "working" else 40,
-                   c="none" if hollow else colour, edgecolors=colour, linewidths=1.2,
-                   alpha=0.55 if k == "working" else 0.9, label=f"{name} ({len(sel)})",
-                   zorder=2 if k == "working" else 3)
+                   linewidths=1.2, alpha=0.55 if k == "working" else 0.9,
+                   label=f"{name} ({len(sel)})", zorder=2 if k == "working" else 3, **paint)
     ax.set_xlabel(column_label(x, units.get(x)))
     ax.set_ylabel(column_label(y, units.get(y)))
-    ax.set_title("Regime of each run over the two factors that separate them best",
-                 fontsize=10)
+    ax.set_title(title, fontsize=10)
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), title="regime",
               title_fontsize=8)

@@ -157,7 +157,7 @@ class Case:
         kind = self.field_type(key)
         if kind not in (float, int):
             raise ValueError(f"{key} is not a numeric parameter (it is "
-                             f"{getattr(kind, '__name__', kind)})")
+                             f"{getattr(kind, '__name__', kind)}): only numbers can be varied")
         return float(value)
 
     def quantity(self, key: str):

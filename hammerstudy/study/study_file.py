@@ -172,6 +172,20 @@ def _check_overrides(items: Any, where: str) -> tuple[str, ...]:
     return tuple(items)
 
 
+def _yaml_error(where: str, error: yaml.YAMLError) -> str:
+    """One line: where the parser stopped (line and column, 1-based), what it expected,
+    and where the construct it was reading began."""
+    mark = getattr(error, "problem_mark", None)
+    problem = getattr(error, "problem", None)
+    if mark is None or not problem:
+        return f"{where} is not valid YAML: {' '.join(str(error).split())}"
+    line = f"{where}, line {mark.line + 1}, column {mark.column + 1}: not valid YAML: {problem}"
+    context, start = getattr(error, "context", None), getattr(error, "context_mark", None)
+    if context and start is not None:
+        line += f" ({context} that began at line {start.line + 1}, column {start.column + 1})"
+    return line
+
+
 def load_study_file(design: str, extra_dirs: Sequence[Path] = ()) -> StudyFile:
     """Read and check the study file ``design`` (a name or a path)."""
     path, text = _find(design, extra_dirs)
@@ -179,8 +193,7 @@ def load_study_file(design: str, extra_dirs: Sequence[Path] = ()) -> StudyFile:
     try:
         data = yaml.load(text, Loader=_UniqueKeyLoader)  # noqa: S506 - a SafeLoader subclass
     except yaml.YAMLError as error:
-        first = " ".join(str(error).split())
-        raise ValueError(f"{where} is not valid YAML: {first}") from None
+        raise ValueError(_yaml_error(where, error)) from None
     if not isinstance(data, dict):
         raise ValueError(f"{where}: expected a mapping with factors and outputs")
     unknown = sorted(set(data) - set(STUDY_FILE_FIELDS))
@@ -226,8 +239,7 @@ def _numeric_parameter(case: Case, key: str, where: str) -> float:
     try:
         return case.numeric(key)
     except ValueError as error:
-        raise ValueError(f"{where}: factors.{key}: {error}; a factor varies a number") \
-            from None
+        raise ValueError(f"{where}: factors.{key}: {error}") from None
 
 
 def design_factors(study_file: StudyFile, case: Case) -> list[Factor]:
