@@ -297,7 +297,9 @@ CORPUS = [
     C("study-design-without-study", "study.design=design_sensitivity", "study.design",
       "study=sobol"),
     C("chapter4-study-key-unused", "study=chapter4 study.n=64", "study.n",
-      "study.n_jobs only"),
+      "drop it"),
+    C("sweep-study-key-without-study", "-m tool.speed_bpm=1500,1800 study.n=1,2", "study.n",
+      "study=sobol"),
     C("collect-foreign-part", "{tmp}/store_foreign_part", "part-foreign.parquet",
       "hammerstudy", module=COLLECT, run=False),
     C("collect-foreign-results", "{tmp}/store_foreign_results", "results.parquet",
@@ -601,3 +603,13 @@ def test_simulate_raises_a_value_error_naming_the_field(overrides, field):
     message = str(info.value)
     assert field in message, message
     assert len(message.strip().splitlines()) == 1, message
+
+
+def test_study_keys_a_kind_reads_are_accepted():
+    from hammerstudy.app.errors import check_study_keys
+
+    check_study_keys("chapter4", ["study.n_jobs=1", "tool.speed_bpm=2000"])
+    check_study_keys("single", ["tool.speed_bpm=2000", "study=single"])
+    check_study_keys("sobol", ["study.n=64", "study.design=design_sensitivity"])
+    with pytest.raises(ValueError, match=r"^\+?study\.seed has no effect with study=single"):
+        check_study_keys("single", ["+study.seed=3"])

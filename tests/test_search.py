@@ -216,16 +216,31 @@ def test_a_search_killed_mid_batch_resumes_to_its_full_budget(tmp_path):
     proc = subprocess.Popen([sys.executable, "-m", "hammerstudy", *args], cwd=tmp_path,
                             env=slow, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
                             start_new_session=True)
+    def running_after_a_stored_row() -> bool:
+        """Some rows stored, and trials running now (the kill must leave some)."""
+        dbs = list(tmp_path.glob("s/*/optuna.db"))
+        if not dbs or not list(tmp_path.glob("s/*/parts/part-*.parquet")):
+            return False
+        try:
+            trials = optuna.load_study(study_name=dbs[0].parent.name,
+                                       storage=f"sqlite:///{dbs[0]}").trials
+        except Exception:  # noqa: BLE001 - the database is still being created
+            return False
+        return any(t.state == optuna.trial.TrialState.RUNNING for t in trials)
+
     deadline = time.monotonic() + 120
-    while time.monotonic() < deadline and not list(tmp_path.glob("s/*/parts/part-*.parquet")):
+    while time.monotonic() < deadline and not running_after_a_stored_row():
         assert proc.poll() is None, "the search ended before it could be killed"
-        time.sleep(0.05)
-    time.sleep(0.3)  # into the next batch
+        time.sleep(0.02)
     os.killpg(proc.pid, signal.SIGKILL)
     proc.wait(timeout=60)
     (root,) = (tmp_path / "s").iterdir()
     storage = f"sqlite:///{root}/optuna.db"
-    before = len(optuna.load_study(study_name=root.name, storage=storage).trials)
+    killed = optuna.load_study(study_name=root.name, storage=storage)
+    before = len(killed.trials)
+    left_running = [t.number for t in killed.trials
+                    if t.state == optuna.trial.TrialState.RUNNING]
+    assert left_running, "the kill fell between two rounds: nothing to reconcile"
     done = _hammerstudy(args, tmp_path)
     assert done.returncode == 0, done.stderr
     study = optuna.load_study(study_name=root.name, storage=storage)
@@ -235,7 +250,160 @@ def test_a_search_killed_mid_batch_resumes_to_its_full_budget(tmp_path):
                                      and not t.user_attrs.get("hammerstudy.lost")
                                      for t in study.trials)
     assert all(t.state == optuna.trial.TrialState.FAIL for t in lost)
+    # every trial the kill left running was told its stored outcome or failed as lost
+    assert not [t for t in study.trials if t.state == optuna.trial.TrialState.RUNNING]
+    stored = set(pd.read_parquet(root / "results.parquet")["sample_index"])
+    for number in left_running:
+        trial = study.trials[number]
+        assert (number in stored) != bool(trial.user_attrs.get("hammerstudy.lost"))
     frame = pd.read_parquet(root / "results.parquet")
     assert frame["sample_index"].is_unique
     # the resumed sampler moved on: its first trial is not the first sampled trial again
     assert study.trials[before].params != study.trials[1].params
+
+
+def _optuna_study(url: str, name: str):
+    import optuna
+
+    return optuna.create_study(study_name=name, storage=url, load_if_exists=True,
+                               directions=["minimize", "maximize"])
+
+
+def test_reconcile_takes_only_this_stores_trials_in_a_shared_storage(tmp_path):
+    """A shared storage: trials another store left running are not touched; in the
+    store's own database every running trial is this store's, owner or not."""
+    import optuna
+
+    from hammerstudy.study.search import (
+        LOST_ATTR,
+        OWNER_ATTR,
+        _reconcile_killed_trials,
+        _store_owner,
+    )
+    from hammerstudy.study.store import RunStore
+
+    (tmp_path / "store").mkdir()
+    owner = _store_owner(tmp_path / "store")
+    assert owner == _store_owner(tmp_path / "store")  # made once, read back after
+    study_file = _study_file([{"metric": "handle_acc_hw_rms_m_s2", "direction": "minimize"},
+                              {"metric": "blow_energy_j", "direction": "maximize"}])
+    study = _optuna_study(f"sqlite:///{tmp_path}/shared.db", "s")
+    mine, theirs, legacy = study.ask(), study.ask(), study.ask()
+    mine.set_user_attr(OWNER_ATTR, owner)
+    theirs.set_user_attr(OWNER_ATTR, "another store")
+    store = RunStore(tmp_path / "store")
+    _reconcile_killed_trials(study, store, "s", study_file, owner)
+    states = {t.number: (t.state, t.user_attrs.get(LOST_ATTR)) for t in study.trials}
+    running = optuna.trial.TrialState.RUNNING
+    assert states[mine.number] == (optuna.trial.TrialState.FAIL, True)
+    assert states[theirs.number][0] == running and states[legacy.number][0] == running
+    # the store's own database: every trial left running is this store's
+    _reconcile_killed_trials(study, store, "s", study_file, None)
+    assert all(t.state == optuna.trial.TrialState.FAIL for t in study.trials)
+
+
+@pytest.mark.slow
+def test_a_lost_nominal_trial_is_queued_again(tmp_path):
+    """A first batch killed before any row was stored, on another host and by a version
+    that set no owner: its trials are failed as lost, the nominal design is queued
+    again, the budget is reached and the report names the trial that ran the nominal."""
+    import optuna
+
+    import hammerstudy as hs
+    from hammerstudy.study.search import NOMINAL_ATTR
+
+    design = tmp_path / "small_search.yaml"
+    design.write_text(SEARCH_FILE)
+    root = tmp_path / "s" / "lost-nominal"
+    root.mkdir(parents=True)
+    url = f"sqlite:///{root}/optuna.db"
+    killed = _optuna_study(url, "lost-nominal")
+    killed.enqueue_trial({"tool.orifice_diameter_m": 0.004}, user_attrs={NOMINAL_ATTR: True})
+    for _ in range(4):
+        killed.ask()  # RUNNING, no owner attribute, no stored row
+    args = ["study=optimize", f"study.design={design}", f"study.store_dir={tmp_path}/s",
+            "study.name=lost-nominal", "study.progress=false", f"hydra.run.dir={tmp_path}/r"]
+    done = _hammerstudy(args, tmp_path)
+    assert done.returncode == 0, done.stderr
+    study = optuna.load_study(study_name="lost-nominal", storage=url)
+    lost = [t.number for t in study.trials if t.user_attrs.get("hammerstudy.lost")]
+    assert lost == [0, 1, 2, 3]
+    finished = [t for t in study.trials if t.number not in lost]
+    assert len(finished) == 8 and all(t.state != optuna.trial.TrialState.RUNNING
+                                      for t in finished)
+    (nominal,) = [t for t in finished if t.user_attrs.get(NOMINAL_ATTR)]
+    default = hs.default_case()
+    assert nominal.params == {k: default.numeric(k) for k in nominal.params}
+    assert nominal.number == 4
+    report = (root / "report.md").read_text()
+    assert "The nominal design: trial 4." in report and "Nominal design (trial 4)" in report
+
+
+@pytest.mark.slow
+def test_two_stores_sharing_a_study_stop_at_its_budget(tmp_path):
+    """Two jobs on one shared storage: together they run the study's budget (not each
+    its own), each store only its own rows; a third that joins after the budget is
+    spent runs nothing and says so."""
+    import time
+
+    import optuna
+
+    design = tmp_path / "small_search.yaml"
+    design.write_text(SEARCH_FILE.replace("trials: 8,", "trials: 16,"))
+    url = f"sqlite:///{tmp_path}/shared.db"
+    slow = {**os.environ, "HAMMERSTUDY_FAULTS": "slow@*"}  # every row 0.1 s longer
+
+    def job(name):
+        args = ["study=optimize", f"study.design={design}", f"study.store_dir={tmp_path}/{name}",
+                "study.name=shared", f"study.optuna_storage={url}", "study.n_jobs=1",
+                "study.progress=false", f"hydra.run.dir={tmp_path}/r{name}"]
+        return subprocess.Popen([sys.executable, "-m", "hammerstudy", *args], cwd=tmp_path,
+                                env=slow, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                                text=True)
+
+    first = job("a")
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline:  # the second joins once the first has asked
+        try:
+            if optuna.load_study(study_name="shared", storage=url).trials:
+                break
+        except KeyError:
+            pass
+        time.sleep(0.2)
+    second = job("b")
+    for proc in (first, second):
+        assert proc.wait(timeout=600) == 0, proc.stderr.read()
+    study = optuna.load_study(study_name="shared", storage=url)
+    assert len(study.trials) == 16
+    assert all(t.state != optuna.trial.TrialState.RUNNING for t in study.trials)
+    indices = [set(pd.read_parquet(tmp_path / n / "shared" / "results.parquet")
+                   ["sample_index"]) for n in ("a", "b")]
+    assert not indices[0] & indices[1] and indices[0] | indices[1] == set(range(16))
+    third = job("c")
+    assert third.wait(timeout=600) == 0, third.stderr.read()
+    assert len(optuna.load_study(study_name="shared", storage=url).trials) == 16
+    assert "This store ran no trial" in (tmp_path / "c" / "shared" / "report.md").read_text()
+
+
+@pytest.mark.slow
+def test_a_qmc_search_extended_continues_its_sequence(tmp_path):
+    """QMC keeps its place in its sequence in the study: 4 trials, then study.trials=8,
+    proposes exactly what a straight 8-trial run proposes."""
+    import optuna
+
+    design = tmp_path / "qmc.yaml"
+    design.write_text(SEARCH_FILE.replace("sampler: nsga2", "sampler: qmc"))
+
+    def params(store, *extra):
+        args = ["study=optimize", f"study.design={design}", f"study.store_dir={store}",
+                "study.name=q", "study.progress=false", f"hydra.run.dir={store}-run", *extra]
+        done = _hammerstudy(args, tmp_path)
+        assert done.returncode == 0, done.stderr
+        study = optuna.load_study(study_name="q", storage=f"sqlite:///{store}/q/optuna.db")
+        return [t.params for t in study.trials]
+
+    params(tmp_path / "resumed", "study.trials=4")
+    resumed = params(tmp_path / "resumed", "study.trials=8")
+    straight = params(tmp_path / "straight")
+    assert len(resumed) == len(straight) == 8
+    assert resumed == straight

@@ -16,7 +16,7 @@ from collections.abc import Sequence
 from omegaconf import OmegaConf
 from omegaconf.errors import ConfigAttributeError, ConfigKeyError, ValidationError
 
-__all__ = ["one_line", "precheck", "split_sweeps"]
+__all__ = ["one_line", "precheck", "split_sweeps", "check_study_keys"]
 
 _TYPE_NAMES = {"Float": "a number", "Integer": "an integer", "Boolean": "true or false"}
 
@@ -86,6 +86,27 @@ def split_sweeps(overrides: Sequence[str]) -> tuple[list[str], list[tuple[str, l
     return plain, sweeps
 
 
+#: The study keys each kind that is not a design study reads (a design study reads
+#: them all, or checks them itself).
+_STUDY_KEYS_USED = {"single": (), "chapter4": ("n_jobs",)}
+
+
+def check_study_keys(kind: str, overrides: list[str]) -> None:
+    """Refuse ``study.<key>=...`` overrides that ``kind`` would ignore, so that
+    ``python -m hammerstudy study.n=128`` (``study=`` forgotten) is not one silent run."""
+    if kind not in _STUDY_KEYS_USED:
+        return
+    for override in overrides:
+        key = override.lstrip("+~").split("=", 1)[0]
+        if key.startswith("study.") and key[len("study."):] not in _STUDY_KEYS_USED[kind]:
+            used = _STUDY_KEYS_USED[kind]
+            reads = (f"it reads {', '.join('study.' + k for k in used)} only" if used
+                     else "a single run reads no study.* key")
+            remedy = ("drop it" if kind != "single" else
+                      "choose a study, e.g. study=sobol study.design=design_sensitivity")
+            raise ValueError(f"{key} has no effect with study={kind} ({reads}); {remedy}")
+
+
 def precheck(overrides: Sequence[str]) -> None:
     """Compose and convert every configuration the command line will run; raise on the
     first bad one (with the error as Hydra's composition or our validation gives it).
@@ -106,6 +127,7 @@ def precheck(overrides: Sequence[str]) -> None:
     for variant in variants:
         check_group_choices(variant)
         cfg = compose_checked(variant)
+        check_study_keys(str(cfg.study.kind), variant)
         build_case(cfg, reference_cfg=compose_checked(reference_overrides(variant)))
         if cfg.study.kind in ("grid", "sobol", "morris", "optimize", "calibrate"):
             from .studies import prepare_study

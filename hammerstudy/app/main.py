@@ -100,7 +100,6 @@ def _main(cfg: DictConfig) -> float:
     overrides = list(hydra_cfg.overrides.task)
     kind = cfg.study.kind
     try:
-        _check_study_keys(kind, overrides)
         if kind in ("grid", "sobol", "morris", "optimize", "calibrate"):
             from .studies import run_study
 
@@ -117,26 +116,6 @@ def _main(cfg: DictConfig) -> float:
     except _USER_ERRORS as error:
         _fail(error)
     return _single(cfg, overrides, hydra_cfg)
-
-
-#: The study keys each kind that is not a design study reads (a design study reads
-#: them all, or checks them itself).
-_STUDY_KEYS_USED = {"single": (), "chapter4": ("n_jobs",)}
-
-
-def _check_study_keys(kind: str, overrides: list[str]) -> None:
-    """Refuse ``study.<key>=...`` overrides that ``kind`` would ignore, so that
-    ``python -m hammerstudy study.n=128`` (``study=`` forgotten) is not one silent run."""
-    if kind not in _STUDY_KEYS_USED:
-        return
-    for override in overrides:
-        key = override.lstrip("+~").split("=", 1)[0]
-        if key.startswith("study.") and key[len("study."):] not in _STUDY_KEYS_USED[kind]:
-            used = _STUDY_KEYS_USED[kind]
-            reads = (f"it reads {', '.join('study.' + k for k in used)} only" if used
-                     else "a single run reads no study.* key")
-            raise ValueError(f"{key} has no effect with study={kind} ({reads}); choose a "
-                             "study, e.g. study=sobol study.design=design_sensitivity")
 
 
 def _single(cfg: DictConfig, overrides: list[str], hydra_cfg) -> float:

@@ -25,10 +25,18 @@ __all__ = ["write_search_report", "VERIFY_TOLERANCE"]
 VERIFY_TOLERANCE = 0.005
 
 
-def _nominal_row(frame: pd.DataFrame) -> pd.Series | None:
-    """Trial 0 is the nominal design."""
-    rows = frame[frame["sample_index"] == 0]
+def _nominal_row(run: SearchRun) -> pd.Series | None:
+    """The row of the trial that ran the nominal design (trial 0 unless that trial was
+    lost to a kill and queued again)."""
+    if run.nominal_index is None:
+        return None
+    rows = run.frame[run.frame["sample_index"] == run.nominal_index]
     return None if rows.empty else rows.iloc[0]
+
+
+def _nominal_name(run: SearchRun) -> str:
+    return ("the nominal design is not in the store" if run.nominal_index is None
+            else f"trial {run.nominal_index}")
 
 
 def _plot(run: SearchRun, front: pd.DataFrame, path: Path) -> Path | None:
@@ -50,10 +58,10 @@ def _plot(run: SearchRun, front: pd.DataFrame, path: Path) -> Path | None:
     ordered = front.sort_values(x)
     ax.plot(ordered[x], ordered[y], "-o", color="tab:red", markersize=5,
             label=f"Pareto front ({len(front)})")
-    nominal = _nominal_row(run.frame)
+    nominal = _nominal_row(run)
     if nominal is not None and nominal["status"] != "failed":
         ax.plot(nominal[x], nominal[y], "*", color="black", markersize=14,
-                label="nominal design (trial 0)")
+                label=f"nominal design ({_nominal_name(run)})")
     arrows = {"minimize": "lower is better", "maximize": "higher is better"}
     ax.set_xlabel(f"{axis_label(x)} ({arrows[objectives[0].direction]})")
     ax.set_ylabel(f"{axis_label(y)} ({arrows[objectives[1].direction]})")
@@ -80,6 +88,15 @@ def write_search_report(
     re-run gave, or None where the re-run failed (:data:`VERIFY_TOLERANCE`). Returns
     ``report.md``."""
     root = run.root
+    if run.frame.empty:  # a store that joined a shared study after its budget was spent
+        path = root / "report.md"
+        path.write_text(
+            f"# Design search {run.study_id}\n\n{run.study_file.description}\n\n"
+            "**This store ran no trial.** The study's budget was already reached when it "
+            f"started: by the other stores sharing the Optuna storage "
+            f"`{safe_url(run.storage_url)}`, whose reports cover their trials. Every "
+            "trial is in the Optuna study; raise `study.trials` to run more.\n")
+        return path
     if front is None:
         front = pareto_front(run.frame, run.study_file)
     objectives = [o.metric for o in run.study_file.objectives]
@@ -100,7 +117,7 @@ def write_search_report(
         "**How to read this report.** Each trial is one design (a value of every factor), "
         "run to its steady state. The *Pareto front* holds the feasible designs that no "
         "other feasible design beats in every objective at once: moving along it trades "
-        "one objective for the other. Trial 0 is the nominal design.", "",
+        f"one objective for the other. The nominal design: {_nominal_name(run)}.", "",
         "- Objectives: " + "; ".join(
             f"{o.direction} {metric_info(o.metric).label} [{metric_info(o.metric).unit}]"
             for o in run.study_file.objectives),
@@ -119,7 +136,7 @@ def write_search_report(
     if front.empty:
         lines += ["**No feasible design**: every trial broke a constraint or failed.", ""]
     else:
-        nominal = _nominal_row(frame)
+        nominal = _nominal_row(run)
         header = ["trial", *[column_label(c) for c in factor_columns],
                   *[axis_label(m) for m in objectives], "exposure (A(8))", "re-run check"]
         rows, gaps = [], {}
@@ -144,7 +161,7 @@ def write_search_report(
                          *[fmt_g(record[m]) for m in objectives], verdict, check])
         lines += ["## The Pareto front", "", *md_table(header, rows), ""]
         if nominal is not None and nominal["status"] != "failed":
-            lines += ["Nominal design (trial 0): " + ", ".join(
+            lines += [f"Nominal design ({_nominal_name(run)}): " + ", ".join(
                 f"{metric_info(m).label} {fmt_g(nominal[m])} {metric_info(m).unit}"
                 for m in objectives) + "; " + exposure_verdict(
                 nominal.to_dict(), float(nominal.get("cfg.exposure.daily_hours", math.nan))),

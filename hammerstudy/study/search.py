@@ -23,7 +23,7 @@ import functools
 import json
 import logging
 import math
-import socket
+import uuid
 import zlib
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -48,9 +48,14 @@ log = logging.getLogger("hammerstudy")
 
 #: The Optuna database inside the store directory.
 OPTUNA_FILE = "optuna.db"
-#: Trial user attributes: the host and store that ran a trial, and a trial lost to a kill.
+#: A random id written once into the store: who ran a trial in a shared storage. It
+#: moves with the store directory, not with the host (a requeued job lands elsewhere).
+OWNER_FILE = ".search-owner"
+#: Trial user attributes: the store that ran a trial, a trial lost to a kill, and the
+#: nominal design.
 OWNER_ATTR = "hammerstudy.store"
 LOST_ATTR = "hammerstudy.lost"
+NOMINAL_ATTR = "hammerstudy.nominal"
 
 
 def import_optuna():
@@ -71,6 +76,8 @@ class SearchRun:
     factors: list[Factor]
     storage_url: str
     frame: pd.DataFrame
+    #: the trial that ran the nominal design (None if it is not in the store)
+    nominal_index: int | None = None
 
 
 def _storage_url(settings: StudySettings, root: Path) -> str:
@@ -184,17 +191,15 @@ def run_search(
         study_name=study_id, storage=storage, load_if_exists=True,
         directions=[o.direction for o in study_file.objectives],
     )
-    owner = f"{socket.gethostname()}:{root.resolve()}"
-    _reconcile_killed_trials(study, store, study_id, study_file, owner)
-    # a new sampler continues where the stored trials end (the same seed again would
-    # propose the first trials again); a shared storage mixes in the machine
-    seed = study_file.search.seed + len(study.trials)
-    if settings.optuna_storage:
-        seed += zlib.crc32(owner.encode())
-    study.sampler = sampler_of(study_file.search, seed=seed % 2**32)
-    nominal = {f.name: case.numeric(f.name) for f in factors}
-    if not study.trials:
-        study.enqueue_trial(nominal)
+    shared = bool(settings.optuna_storage)
+    owner = _store_owner(root)
+    # the store's own optuna.db is this store's alone: every trial left running is ours
+    _reconcile_killed_trials(study, store, study_id, study_file, owner if shared else None)
+    study.sampler = sampler_of(study_file.search,
+                               seed=_resumed_seed(study_file.search, study, owner, shared))
+    if _nominal_trial(study) is None:  # a fresh study, or its nominal trial was lost
+        study.enqueue_trial({f.name: case.numeric(f.name) for f in factors},
+                            user_attrs={NOMINAL_ATTR: True})
     trials = settings.trials or study_file.search.trials
     done = _trials_done(study)
     if done:
@@ -202,10 +207,17 @@ def run_search(
     evaluate = functools.partial(evaluate_row, base_case=case, base_overrides=tuple(base_overrides),
                                  study_id=study_id, group_choices=group_choices)
     try:
-        while done < trials:
-            batch = [study.ask() for _ in range(min(study_file.search.batch, trials - done))]
-            for trial in batch:
-                trial.set_user_attr(OWNER_ATTR, owner)
+        while True:
+            # counted afresh each round: other machines sharing the study add trials
+            done = _trials_done(study)
+            left = trials - done - _running(study)
+            if left <= 0:
+                break
+            batch = []
+            for _ in range(min(study_file.search.batch, left)):
+                trial = study.ask()
+                trial.set_user_attr(OWNER_ATTR, owner)  # at once: a kill may come next
+                batch.append(trial)
             rows = [_suggest(t, factors, case) for t in batch]
             numbers = [t.number for t in batch]
 
@@ -223,13 +235,56 @@ def run_search(
             )
             for trial, record in zip(batch, records, strict=True):
                 _tell(study, trial, record, study_file)
-            done += len(batch)
     except KeyboardInterrupt as interrupt:
         name = getattr(interrupt, "signal_name", "Ctrl-C")
         raise StudyInterrupted(done, trials, root, name, unit="trials") from None
     store.collect()
     frame = one_per_sample(store.read(study_id))
-    return SearchRun(study_id, root, study_file, factors, url, frame)
+    return SearchRun(study_id, root, study_file, factors, url, frame, _nominal_trial(study))
+
+
+def _store_owner(root: Path) -> str:
+    """The store's id in a shared storage (:data:`OWNER_FILE`, made on first use)."""
+    path = root / OWNER_FILE
+    try:
+        return path.read_text().strip()
+    except FileNotFoundError:
+        owner = uuid.uuid4().hex
+        path.write_text(owner + "\n")
+        return owner
+
+
+def _resumed_seed(spec: SearchSpec, study, owner: str, shared: bool) -> int:
+    """The sampler's seed on a (re)start: the file's, moved on by the trials already in
+    the study (the same seed again would propose the first trials again) and, in a
+    shared storage, by the store. Not for ``qmc``: the QMC sampler keeps its place in
+    its sequence in the study itself, and every process of one QMC study must use the
+    same seed."""
+    if spec.sampler == "qmc":
+        return spec.seed
+    seed = spec.seed + len(study.trials)
+    if shared:
+        seed += zlib.crc32(owner.encode())
+    return seed % 2**32
+
+
+def _nominal_trial(study) -> int | None:
+    """The number of the trial that runs (or ran) the nominal design; None when there is
+    none, or it was lost to a kill before its run was stored."""
+    trials = study.get_trials(deepcopy=False)
+    for trial in trials:
+        if trial.user_attrs.get(NOMINAL_ATTR) and not trial.user_attrs.get(LOST_ATTR):
+            return trial.number
+    if trials and not any(t.user_attrs.get(NOMINAL_ATTR) for t in trials) \
+            and not trials[0].user_attrs.get(LOST_ATTR):
+        return 0  # a study from before the attribute: trial 0 was the nominal design
+    return None
+
+
+def _running(study) -> int:
+    """Trials running now (in a shared storage, those of other machines)."""
+    optuna = import_optuna()
+    return len(study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.RUNNING,)))
 
 
 def _discard_rows(store: RunStore) -> None:
@@ -239,15 +294,16 @@ def _discard_rows(store: RunStore) -> None:
 
 
 def _reconcile_killed_trials(study, store: RunStore, study_id: str, study_file: StudyFile,
-                             owner: str) -> None:
+                             owner: str | None) -> None:
     """Trials a killed job of this store left running: told the outcome of their stored
     row where the run finished before the kill, else failed and marked lost (not counted,
-    so a new trial replaces them). Trials of other machines sharing the storage are left
-    alone."""
+    so a new trial replaces them). ``owner`` None: every running trial is this store's
+    (its own optuna.db); else only those with this owner are (a shared storage), and
+    other machines' trials are left alone."""
     optuna = import_optuna()
     running = [t for t in study.get_trials(deepcopy=False,
                                            states=(optuna.trial.TrialState.RUNNING,))
-               if t.user_attrs.get(OWNER_ATTR) == owner]
+               if owner is None or t.user_attrs.get(OWNER_ATTR) == owner]
     if not running:
         return
     stored = {}
