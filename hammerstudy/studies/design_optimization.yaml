@@ -3,7 +3,7 @@
 # time (Tables 4.6-4.10), over the thesis's ranges, at the nominal operating point
 # (1830 bpm, 6-DOF bent-arm hand at 30 N grip / 75 N push, energy dissipator):
 #   python -m hammerstudy study=optimize study.design=design_optimization
-# The nominal design is trial 0; the report marks it on the Pareto front.
+# The first trial is the nominal design; the report marks it on the Pareto front.
 description: >-
   Minimise the weighted handle vibration and maximise the blow energy over the orifice
   diameter and the body, striker, bolt and bit masses, keeping the working cycle and the
