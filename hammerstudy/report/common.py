@@ -45,7 +45,7 @@ __all__ = [
     "finite", "fmt_g", "md", "md_table", "fmt_num", "pyplot", "save_figure", "select_rows", "slug",
     "unique_slugs",
     "ColumnInfo", "column_info", "column_label", "short_label", "named", "pretty_unit", "fmt_value",
-    "GROUP_NAMES", "VARIANT_NAMES", "variant_label", "variant_columns",
+    "GROUP_NAMES", "VARIANT_NAMES", "variant_label", "variant_columns", "variant_groups",
     "REGIME_NAMES", "REGIME_MEANINGS", "ORBIT_MEANINGS", "REGIME_STYLE", "regime_style",
     "regime_guide", "EXPOSURE_CLASSES", "exposure_rows", "exposure_lines",
     "regime_share_lines", "working_mask", "labels_of",
@@ -386,6 +386,16 @@ def variant_columns(frame: pd.DataFrame, exclude: Iterable[str] = ("group.study"
             and frame[c].astype(object).where(frame[c].notna(), "").nunique() > 1]
 
 
+def variant_groups(frame: pd.DataFrame, vcols: Sequence[str]) -> list[tuple[str, pd.Series]]:
+    """One ``(name, row mask)`` per combination of the ``vcols`` options, in order of
+    appearance, named in words (``"6-DOF bent arm, 75 N push, bare hand"``)."""
+    vcols = list(vcols)
+    keys = frame[vcols].astype(object).where(frame[vcols].notna(), "none")
+    return [(", ".join(variant_label(c, v) for c, v in zip(vcols, combo, strict=True)),
+             (keys == pd.Series(combo, index=vcols)).all(axis=1))
+            for combo in dict.fromkeys(keys.itertuples(index=False, name=None))]
+
+
 def fmt_value(value: Any, unit: str = "") -> str:
     """A level with its unit: ``"1300 bpm"``, ``"0.00475 m"``, ``"none"``."""
     if isinstance(value, bool | np.bool_):
@@ -592,12 +602,7 @@ def exposure_lines(
         groups = [("all runs", pd.Series(True, index=frame.index))]
         vcols = variant_columns(frame)
         if vcols:
-            keys = frame[vcols].astype(object).where(frame[vcols].notna(), "none")
-            for combo in dict.fromkeys(keys.itertuples(index=False, name=None)):
-                mask = (keys == pd.Series(combo, index=vcols)).all(axis=1)
-                groups.append((", ".join(variant_label(c, v) for c, v in zip(vcols, combo,
-                                                                              strict=True)),
-                               mask))
+            groups += variant_groups(frame, vcols)
         elif "regime" in frame.columns:
             w = working_mask(frame)
             weak = frame["status"].astype(object).eq("weak-regime") if (

@@ -50,6 +50,7 @@ from .common import (
     select_rows,
     short_label,
     unique_slugs,
+    variant_groups,
     variant_label,
 )
 from .regime_map import regime_map_figure
@@ -267,16 +268,11 @@ def _regime_map_lines(out: Path, frame: pd.DataFrame, factors: Sequence[str],
     if len(numeric) < 2 or "regime" not in frame.columns:
         return []
     x, y = numeric[:2]
-    if vcols:
-        keys = frame[list(vcols)].astype(object).where(frame[list(vcols)].notna(), "none")
-        combos = list(dict.fromkeys(keys.itertuples(index=False, name=None)))
-        if len(combos) > MAX_MAP_PANELS:
-            return ["", f"No regime map: {len(combos)} variants, more panels than "
-                        f"{MAX_MAP_PANELS}; the line plots mark each run's regime."]
-        panels = [(_variant_names(vcols, c), (keys == pd.Series(c, index=list(vcols))).all(
-            axis=1)) for c in combos]
-    else:
-        panels = [("all runs", pd.Series(True, index=frame.index))]
+    panels = (variant_groups(frame, vcols) if vcols
+              else [("all runs", pd.Series(True, index=frame.index))])
+    if len(panels) > MAX_MAP_PANELS:
+        return ["", f"No regime map: {len(panels)} variants, more panels than "
+                    f"{MAX_MAP_PANELS}; the line plots mark each run's regime."]
     fig, axes = pyplot().subplots(1, len(panels), figsize=(7.5 * len(panels), 5.0),
                                   squeeze=False)
     for ax, (name, mask) in zip(axes[0], panels, strict=True):
@@ -422,12 +418,8 @@ def write_grid_report(
                   "have none):", *regime_share_lines(frame)]
         lines += _regime_map_lines(out, frame, factors, vcols)
     if vcols:
-        keys = frame[vcols].astype(object).where(frame[vcols].notna(), "none")
-        groups = [("all runs", pd.Series(True, index=frame.index))]
-        for combo in dict.fromkeys(keys.itertuples(index=False, name=None)):
-            mask = (keys == pd.Series(combo, index=vcols)).all(axis=1)
-            groups.append((_variant_names(vcols, combo), mask))
-        ex_lines = exposure_lines(frame, groups)
+        ex_lines = exposure_lines(frame, [("all runs", pd.Series(True, index=frame.index)),
+                                          *variant_groups(frame, vcols)])
     else:
         ex_lines = exposure_lines(frame)
     if ex_lines:
