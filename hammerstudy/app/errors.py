@@ -22,6 +22,8 @@ from collections.abc import Sequence
 from omegaconf import OmegaConf
 from omegaconf.errors import ConfigAttributeError, ConfigKeyError, ValidationError
 
+from ..study.settings import STUDY_FILE_KINDS
+
 __all__ = ["one_line", "precheck", "split_sweeps", "check_study_keys", "check_override_syntax",
            "duplicate_keys_warning", "STUDY_KEYS_READ"]
 
@@ -132,10 +134,22 @@ def _key_problem(key: str) -> str | None:
     return None
 
 
+#: ``scheme://user:password@`` in a value: the password is not repeated in a message.
+_URL_PASSWORD = re.compile(r"(://[^:/@\s]*:)[^@\s]*@")
+
+
 def check_override_syntax(item: str) -> None:
     """A one-line ValueError that quotes the override when Hydra's lexer or parser
     cannot read it (a Unicode minus, a non-ASCII key, ``tool..speed_bpm``, ``=1830``),
-    and says what a key (or a value) must look like."""
+    and says what a key (or a value) must look like. A URL's password is quoted as
+    ``***``."""
+    try:
+        _check_override_syntax(item)
+    except ValueError as error:
+        raise ValueError(_URL_PASSWORD.sub(r"\1***@", str(error))) from None
+
+
+def _check_override_syntax(item: str) -> None:
     key, sep, value = item.partition("=")
     if not sep:
         return  # no '=': precheck says so
@@ -212,7 +226,8 @@ def _not_a_sweep(key: str, values: list[str], cfg) -> str:
 
 # ------------------------------------------------------------------ study keys
 _COMMON = ("kind", "design", "name", "n_jobs", "store_dir", "progress", "executor",
-           "dask_address")
+           "dask_address", "submitit_folder", "submitit_cluster", "slurm_partition",
+           "timeout_min", "rows_per_job")
 #: The study keys each kind reads; any other ``study.<key>=...`` on the command line
 #: would be ignored (and would change a design study's id), so it is refused.
 STUDY_KEYS_READ = {
@@ -225,6 +240,7 @@ STUDY_KEYS_READ = {
                "impute"),
     "optimize": (*_COMMON, "trials", "optuna_storage"),
     "calibrate": (*_COMMON, "trials"),
+    "uncertainty": (*_COMMON, "n", "seed", "num_resamples", "conf_level"),
 }
 
 
@@ -309,7 +325,7 @@ def precheck(overrides: Sequence[str], *, multirun: bool | None = None) -> None:
         cfg = compose_checked(variant)
         check_study_keys(str(cfg.study.kind), variant)
         build_case(cfg, reference_cfg=compose_checked(reference_overrides(variant)))
-        if cfg.study.kind in ("grid", "sobol", "morris", "optimize", "calibrate"):
+        if cfg.study.kind in STUDY_FILE_KINDS:
             from .studies import prepare_study
 
             prepare_study(cfg, variant)

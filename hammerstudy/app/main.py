@@ -127,6 +127,7 @@ from ..report.chapter4 import nominal_thesis_values  # noqa: E402
 from ..sim.run import SimulationError, set_cache_dir, simulate_case  # noqa: E402
 from ..study.execute import StudyInterrupted  # noqa: E402
 from ..study.session import cannot_write  # noqa: E402
+from ..study.settings import STUDY_FILE_KINDS  # noqa: E402
 from ..study.store import RunStore, record_failure, record_from_result  # noqa: E402
 from .build import CACHE_DIR, build_case, compose_checked, reference_overrides  # noqa: E402
 from .compose import CONF_MODULE, add_config_dir  # noqa: E402
@@ -192,7 +193,7 @@ def _main(cfg: DictConfig) -> float:
     overrides = list(hydra_cfg.overrides.task)
     kind = cfg.study.kind
     try:
-        if kind in ("grid", "sobol", "morris", "optimize", "calibrate"):
+        if kind in STUDY_FILE_KINDS:
             from .studies import run_study
 
             root = run_study(cfg, overrides, _group_choices())

@@ -12,7 +12,6 @@ from __future__ import annotations
 import functools
 import hashlib
 import json
-import logging
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -36,6 +35,7 @@ from .session import (
     StudyInterrupted,
     StudySession,
     evaluate_row,
+    failure_summary,
     one_per_sample,
 )
 from .settings import StudySettings
@@ -54,8 +54,6 @@ __all__ = [
     "FAULTS_ENV",
     "StudyInterrupted",
 ]
-
-log = logging.getLogger("hammerstudy")
 
 #: Study settings that decide which runs a design holds; the others (workers, executor,
 #: progress, store, bootstrap) say how it is run or analysed and leave its id alone.
@@ -133,17 +131,6 @@ def study_id_of(settings: StudySettings, study_file: StudyFile, case: Case,
     return f"{settings.kind}-{study_file.name}-{digest}"
 
 
-def failure_summary(frame: pd.DataFrame) -> str:
-    """``"3 failed: diverged 2, timeout 1"``, or ``""`` when no row failed."""
-    if frame.empty or "status" not in frame:
-        return ""
-    failed = frame[frame["status"] == "failed"]
-    if failed.empty:
-        return ""
-    kinds = failed["error_kind"].fillna("unknown").value_counts()
-    return f"{len(failed)} failed: " + ", ".join(f"{k} {v}" for k, v in kinds.items())
-
-
 def run_design_study(
     case: Case,
     settings: StudySettings,
@@ -161,15 +148,6 @@ def run_design_study(
     study_id = study_id_of(settings, study_file, case, base_overrides)
     session = StudySession.open(settings, study_id, group_choices=group_choices,
                                 config_yaml=config_yaml)
-    todo = list(range(len(rows)))
-    if resume and not force:
-        done = session.stored_indices()
-        todo = [i for i in todo if i not in done]
-        if done:
-            log.info("study %s: resuming, %d of %d runs already stored", study_id,
-                     len(rows) - len(todo), len(rows))
-    log.info("study %s: %d runs of %s on %d workers (%s) -> %s", study_id, len(todo),
-             study_file.name, settings.n_jobs, settings.executor, session.root)
     base = tuple(base_overrides)
     evaluate = functools.partial(evaluate_row, base_case=case, base_overrides=base,
                                  study_id=study_id, group_choices=group_choices)
@@ -177,12 +155,7 @@ def run_design_study(
     def overrides_of(index: int) -> list[str]:
         return [*base, *row_overrides(typed_row(case, rows[index]))]
 
-    with session.guard(total=len(rows), stored=lambda: len(session.stored_indices())):
-        if todo:
-            session.run([rows[i] for i in todo], evaluate, sample_indices=todo,
-                        overrides_of=overrides_of)
-        frame = session.collect()
-    summary = failure_summary(frame)
-    log.info("study %s: %d rows stored; %s", study_id, len(rows), summary or "no failures")
+    frame = session.run_design_rows(rows, evaluate, overrides_of=overrides_of,
+                                    resume=resume, force=force, name=study_file.name)
     return DesignRun(study_id, session.root, session.store, settings, study_file, factors,
                      rows, problem, samples, frame)

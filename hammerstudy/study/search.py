@@ -19,10 +19,14 @@ front can be read against it.
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import functools
+import hashlib
 import json
 import logging
 import math
+import re
 import uuid
 import zlib
 from collections.abc import Sequence
@@ -40,8 +44,8 @@ from .settings import StudySettings
 from .store import RunStore
 from .study_file import StudyFile, typed_row
 
-__all__ = ["SearchRun", "run_search", "pareto_front", "sampler_of", "import_optuna",
-           "OPTUNA_FILE"]
+__all__ = ["SearchRun", "StorageLost", "run_search", "pareto_front", "sampler_of",
+           "import_optuna", "open_storage", "safe_url", "storage_lock", "OPTUNA_FILE"]
 
 log = logging.getLogger("hammerstudy")
 
@@ -79,20 +83,123 @@ class SearchRun:
     nominal_index: int | None = None
 
 
+class StorageLost(ValueError):
+    """The Optuna storage stopped answering mid-search (the database server went away,
+    the network dropped). The rows stored before stay valid; the message says how to
+    resume."""
+
+    def __init__(self, url: str, error: BaseException, stored: int | str, total: int,
+                 root: Path) -> None:
+        super().__init__(
+            f"lost the Optuna storage {safe_url(url)!r} ({storage_reason(error, url)}): "
+            f"{stored} of {total} trials stored in {root} are kept; when the database "
+            "answers again, run the same command to resume")
+
+
+def _storage_errors() -> tuple[type[BaseException], ...]:
+    import optuna
+    import sqlalchemy.exc
+
+    return (optuna.exceptions.StorageInternalError, sqlalchemy.exc.SQLAlchemyError)
+
+
 def _storage_url(settings: StudySettings, root: Path) -> str:
     return settings.optuna_storage or f"sqlite:///{(root / OPTUNA_FILE).resolve()}"
 
 
-def open_storage(url: str):
-    """The Optuna storage at ``url``; a one-line ValueError when it cannot be opened."""
+#: Seconds to wait for a PostgreSQL server that does not answer (a wrong host that drops
+#: packets would otherwise hang the command), unless the URL sets ``connect_timeout``.
+CONNECT_TIMEOUT_S = 20
+
+
+def _engine_kwargs(url: str) -> dict:
+    """SQLAlchemy engine options for a server database: ``pool_pre_ping`` (a connection
+    left idle over a long batch may have been closed by the server, a proxy or a
+    firewall) and, for PostgreSQL, a connection timeout."""
+    from sqlalchemy.engine import make_url
+
+    parsed = make_url(url)
+    if parsed.get_backend_name() == "sqlite":
+        return {}
+    kwargs: dict = {"pool_pre_ping": True}
+    if parsed.get_backend_name() == "postgresql" and "connect_timeout" not in parsed.query:
+        kwargs["connect_args"] = {"connect_timeout": CONNECT_TIMEOUT_S}
+    return kwargs
+
+
+def open_storage(url: str, *, shared: bool = True):
+    """The Optuna storage at ``url``; a one-line ValueError, the password hidden, when it
+    cannot be opened. Processes starting at once on a new ``shared`` database take turns
+    to create Optuna's tables (each would create them: optuna/optuna#1092)."""
     optuna = import_optuna()
+    import sqlalchemy
+
+    where = f"study.optuna_storage = {safe_url(url)!r}"
     try:
-        return optuna.storages.RDBStorage(url)
-    except Exception as error:  # noqa: BLE001 - SQLAlchemy raises many kinds
-        text = str(error).strip()
-        first = text.splitlines()[0] if text else type(error).__name__
-        raise ValueError(f"study.optuna_storage = {safe_url(url)!r} cannot be opened: "
-                         f"{first}") from None
+        kwargs = _engine_kwargs(url)
+    except Exception as error:  # noqa: BLE001 - SQLAlchemy's URL parser raises many kinds
+        raise ValueError(f"{where} is not a database URL ({storage_reason(error, url)}): "
+                         "write dialect+driver://user:password@host:port/database, e.g. "
+                         "postgresql+psycopg://hammer:PASSWORD@dbhost/hammer") from None
+    try:
+        engine = sqlalchemy.create_engine(url, poolclass=sqlalchemy.pool.NullPool, **kwargs)
+        try:
+            with storage_lock(engine, "schema") if shared else contextlib.nullcontext():
+                return optuna.storages.RDBStorage(url, engine_kwargs=kwargs)
+        finally:
+            engine.dispose()
+    except Exception as error:  # noqa: BLE001 - SQLAlchemy and the drivers raise many kinds
+        raise ValueError(f"{where} cannot be opened: {storage_reason(error, url)}") from None
+
+
+#: What to check, by what the driver says (the first match is given).
+_HINTS = (
+    ("No module named", "install that database driver, or use the one hammerstudy's "
+                        "postgres extra installs: postgresql+psycopg://... with "
+                        "pip install 'psycopg[binary]'"),
+    ("password authentication failed", "check the user name and password in the URL"),
+    ("does not exist", "check the name, or create it on the server first"),
+    ("resolve host", "check the host name"),
+    ("Connection refused", "check the host and port, and that the server listens there"),
+    ("timeout expired", "check the host and port, and that a firewall lets this machine "
+                        "reach the server"),
+)
+
+
+def storage_reason(error: BaseException, url: str) -> str:
+    """The driver's own reason for ``error`` on one line, any password of ``url`` hidden,
+    with what to check."""
+    inner = error
+    for _ in range(8):  # optuna wraps SQLAlchemy's error, which wraps the driver's
+        nested = getattr(inner, "orig", None) or inner.__cause__
+        if not isinstance(nested, BaseException):
+            break
+        inner = nested
+    lines = [" ".join(line.split()) for line in str(inner).splitlines()]
+    text = "; ".join(line for line in lines
+                     if line and not line.startswith("(Background on this error")) \
+        or type(inner).__name__
+    text = text.replace("FATAL: ", "")
+    password = _password_of(url)
+    if password:
+        text = text.replace(password, "***")
+    hint = next((h for key, h in _HINTS if key in text), None)
+    return f"{text}; {hint}" if hint else text
+
+
+def _password_of(url: str) -> str | None:
+    try:
+        from sqlalchemy.engine import make_url
+
+        return make_url(url).password
+    except Exception:  # noqa: BLE001 - not a URL: the pattern below hides it in safe_url
+        match = _USERINFO.search(url)
+        return match.group(2) if match else None
+
+
+#: ``scheme://user:password@``: the part of a URL :func:`safe_url` hides when SQLAlchemy
+#: cannot parse it.
+_USERINFO = re.compile(r"(://[^:/@\s]*:)([^@\s]*)@")
 
 
 def safe_url(url: str) -> str:
@@ -101,8 +208,57 @@ def safe_url(url: str) -> str:
         from sqlalchemy.engine import make_url
 
         return make_url(url).render_as_string(hide_password=True)
-    except Exception:  # noqa: BLE001 - not a URL SQLAlchemy can parse: leave it
-        return url
+    except Exception:  # noqa: BLE001 - not a URL SQLAlchemy can parse: hide what may be
+        return _USERINFO.sub(r"\1***@", url)
+
+
+@contextlib.contextmanager
+def storage_lock(engine, name: str):
+    """Hold a lock named ``name`` among every process sharing the database of
+    ``engine``: PostgreSQL's advisory lock, MySQL's GET_LOCK, for SQLite an flock on a
+    file beside the database. The database (or the kernel) releases it when its holder
+    dies, so a job killed while holding it blocks nobody. A database of another kind
+    gets no lock."""
+    backend = engine.dialect.name
+    key = f"hammerstudy:{name}"
+    if backend == "sqlite":
+        database = engine.url.database
+        if not database or database == ":memory:":
+            yield
+            return
+        try:
+            handle = open(f"{database}.hammerstudy-lock", "a")  # noqa: SIM115
+        except OSError:  # the directory is not there: RDBStorage says why
+            yield
+            return
+        with handle:
+            fcntl.flock(handle, fcntl.LOCK_EX)
+            yield
+        return
+    if backend == "postgresql":
+        number = int.from_bytes(hashlib.blake2b(key.encode(), digest_size=8).digest(),
+                                "big", signed=True)
+        take, give = "SELECT pg_advisory_lock(:k)", "SELECT pg_advisory_unlock(:k)"
+        args: dict = {"k": number}
+    elif backend in ("mysql", "mariadb"):
+        take, give = "SELECT GET_LOCK(:k, -1)", "SELECT RELEASE_LOCK(:k)"
+        args = {"k": hashlib.blake2b(key.encode(), digest_size=24).hexdigest()}
+    else:
+        yield
+        return
+    from sqlalchemy import text
+
+    with engine.connect() as connection:
+        connection.execute(text(take), args)
+        connection.commit()  # a session lock: it outlives the transaction
+        try:
+            yield
+        finally:
+            try:
+                connection.execute(text(give), args)
+                connection.commit()
+            except Exception:  # noqa: BLE001 - the connection died, and its lock with it
+                log.debug("storage lock %s: released with its lost connection", name)
 
 
 def sampler_of(spec: SearchSpec, seed: int | None = None):
@@ -174,61 +330,80 @@ def run_search(
 ) -> SearchRun:
     """Run (or resume) the search of ``study_file`` around ``case``."""
     optuna = import_optuna()
+    # the resolved configuration goes into every part: not the storage URL's password
+    config_yaml = _USERINFO.sub(r"\1***@", config_yaml) if config_yaml else config_yaml
     session = StudySession.open(settings, study_id, group_choices=group_choices,
                                 config_yaml=config_yaml)
     root, store = session.root, session.store
     url = _storage_url(settings, root)
-    storage = open_storage(url)
-    if force or not resume:
-        try:
-            optuna.delete_study(study_name=study_id, storage=storage)
-        except KeyError:
-            pass
-        _discard_rows(store)  # trial numbers restart: old rows would be taken for new
-    study = optuna.create_study(
-        study_name=study_id, storage=storage, load_if_exists=True,
-        directions=[o.direction for o in study_file.objectives],
-    )
     shared = bool(settings.optuna_storage)
-    owner = _store_owner(root)
-    # the store's own optuna.db is this store's alone: every trial left running is ours
-    _reconcile_killed_trials(study, session, study_file, owner if shared else None)
-    study.sampler = sampler_of(study_file.search,
-                               seed=_resumed_seed(study_file.search, study, owner, shared))
-    if _nominal_trial(study) is None:  # a fresh study, or its nominal trial was lost
-        study.enqueue_trial({f.name: case.numeric(f.name) for f in factors},
-                            user_attrs={NOMINAL_ATTR: True})
+    storage = open_storage(url, shared=shared)
+
+    def one_at_a_time():
+        """The study's lock: processes sharing it set it up, and count and ask each
+        round's trials, one at a time (else two could both take the last trials, or
+        both queue the nominal design)."""
+        return storage_lock(storage.engine, f"study:{study_id}") if shared \
+            else contextlib.nullcontext()
+
     trials = settings.trials or study_file.search.trials
+    owner = _store_owner(root)
+    try:
+        with one_at_a_time():
+            if force or not resume:
+                try:
+                    optuna.delete_study(study_name=study_id, storage=storage)
+                except KeyError:
+                    pass
+                _discard_rows(store)  # trial numbers restart: old rows would be taken for new
+            study = optuna.create_study(
+                study_name=study_id, storage=storage, load_if_exists=True,
+                directions=[o.direction for o in study_file.objectives],
+            )
+            # the store's own optuna.db is this store's alone: every trial left running
+            # is ours
+            _reconcile_killed_trials(study, session, study_file, owner if shared else None)
+            study.sampler = sampler_of(
+                study_file.search, seed=_resumed_seed(study_file.search, study, owner, shared))
+            if _nominal_trial(study) is None:  # a fresh study, or its nominal trial was lost
+                study.enqueue_trial({f.name: case.numeric(f.name) for f in factors},
+                                    user_attrs={NOMINAL_ATTR: True})
+    except _storage_errors() as error:
+        raise StorageLost(url, error, len(session.stored_indices()), trials, root) from None
     done = _trials_done(study)
     if done:
         log.info("study %s: resuming, %d of %d trials done", study_id, done, trials)
     evaluate = functools.partial(evaluate_row, base_case=case, base_overrides=tuple(base_overrides),
                                  study_id=study_id, group_choices=group_choices)
-    with session.guard(total=trials, stored=lambda: _trials_done(study), unit="trials"):
-        while True:
-            # counted afresh each round: other machines sharing the study add trials
-            done = _trials_done(study)
-            left = trials - done - _running(study)
-            if left <= 0:
-                break
-            batch = []
-            for _ in range(min(study_file.search.batch, left)):
-                trial = study.ask()
-                trial.set_user_attr(OWNER_ATTR, owner)  # at once: a kill may come next
-                batch.append(trial)
-            rows = [_suggest(t, factors, case) for t in batch]
-            numbers = [t.number for t in batch]
+    try:
+        with session.guard(total=trials, stored=lambda: _trials_done(study), unit="trials"):
+            while True:
+                with one_at_a_time():
+                    # counted afresh each round: other machines sharing the study add trials
+                    done = _trials_done(study)
+                    left = trials - done - _running(study)
+                    if left <= 0:
+                        break
+                    batch = []
+                    for _ in range(min(study_file.search.batch, left)):
+                        trial = study.ask()
+                        trial.set_user_attr(OWNER_ATTR, owner)  # at once: a kill may come next
+                        batch.append(trial)
+                rows = [_suggest(t, factors, case) for t in batch]
+                numbers = [t.number for t in batch]
 
-            def overrides_of(index: int, rows=rows, numbers=numbers) -> list[str]:
-                row = rows[numbers.index(index)]
-                return [*base_overrides, *row_overrides(typed_row(case, row))]
+                def overrides_of(index: int, rows=rows, numbers=numbers) -> list[str]:
+                    row = rows[numbers.index(index)]
+                    return [*base_overrides, *row_overrides(typed_row(case, row))]
 
-            records = session.run(
-                rows, evaluate, sample_indices=numbers, overrides_of=overrides_of,
-                desc=f"{study_id} trials {done + 1}-{done + len(batch)} of {trials}")
-            for trial, record in zip(batch, records, strict=True):
-                _tell(study, trial, record, study_file)
-        frame = session.collect()
+                records = session.run(
+                    rows, evaluate, sample_indices=numbers, overrides_of=overrides_of,
+                    desc=f"{study_id} trials {done + 1}-{done + len(batch)} of {trials}")
+                for trial, record in zip(batch, records, strict=True):
+                    _tell(study, trial, record, study_file)
+            frame = session.collect()
+    except _storage_errors() as error:
+        raise StorageLost(url, error, len(session.stored_indices()), trials, root) from None
     return SearchRun(study_id, root, study_file, factors, url, frame, _nominal_trial(study))
 
 

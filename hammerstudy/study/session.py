@@ -10,9 +10,10 @@ A :class:`StudySession` does that part for all of them:
 * :meth:`StudySession.run` runs rows on the workers
   (:func:`~hammerstudy.study.runner.run_design`) and writes every finished batch as one
   part, a crashed worker's rows as failure rows with their reason;
-* :meth:`StudySession.guard` turns Ctrl-C or SIGTERM into :class:`StudyInterrupted`
-  and a failed store write (a full disk, a file-size limit, a directory made read-only
-  mid-study) into :class:`StoreWriteFailed`. Both say what is stored and how to resume;
+* :meth:`StudySession.guard` turns Ctrl-C or SIGTERM into :class:`StudyInterrupted`,
+  a failed store write (a full disk, a file-size limit, a directory made read-only
+  mid-study) into :class:`StoreWriteFailed`, and a lost cluster (a dask scheduler gone)
+  into :class:`ClusterLost`. Each says what is stored and how to resume;
   what is stored stays valid, because a part is written atomically or not at all;
 * :meth:`StudySession.collect` merges the parts into ``results.parquet`` and returns
   one row per sample.
@@ -36,7 +37,7 @@ import pandas as pd
 from ..sim.case import Case
 from ..sim.run import simulate_case
 from .design import row_overrides
-from .runner import run_design
+from .runner import ExecutorLost, SubmititOptions, run_design
 from .settings import StudySettings
 from .store import (
     PARTS_DIR,
@@ -53,8 +54,10 @@ __all__ = [
     "cannot_write",
     "StudyInterrupted",
     "StoreWriteFailed",
+    "ClusterLost",
     "evaluate_row",
     "one_per_sample",
+    "failure_summary",
     "FAULTS_ENV",
 ]
 
@@ -94,6 +97,18 @@ class StoreWriteFailed(ValueError):
             f"cannot write the study store {where} ({reason}): {stored} of {total} "
             f"{unit} stored in {root} are kept; make room or fix the permissions, "
             "then run the same command to resume")
+        self.stored, self.total, self.root = stored, total, root
+
+
+class ClusterLost(ValueError):
+    """The cluster the rows ran on went away mid-study (a dask scheduler killed, its
+    node lost): one line with what happened, what is stored and how to resume. Ends the
+    command like a failed store write (exit code 2); the stored rows stay valid."""
+
+    def __init__(self, lost: ExecutorLost, stored: int | str, total: int, root: Path,
+                 unit: str = "runs") -> None:
+        super().__init__(f"{lost.what}: {stored} of {total} {unit} stored in {root} are "
+                         f"kept; {lost.resume}")
         self.stored, self.total, self.root = stored, total, root
 
 
@@ -172,6 +187,17 @@ def one_per_sample(frame: pd.DataFrame) -> pd.DataFrame:
         ["sample_index", "_failed", "finished_at"], ascending=[True, True, False]
     )
     return order.drop_duplicates("sample_index").drop(columns="_failed")
+
+
+def failure_summary(frame: pd.DataFrame) -> str:
+    """``"3 failed: diverged 2, timeout 1"``, or ``""`` when no row failed."""
+    if frame.empty or "status" not in frame:
+        return ""
+    failed = frame[frame["status"] == "failed"]
+    if failed.empty:
+        return ""
+    kinds = failed["error_kind"].fillna("unknown").value_counts()
+    return f"{len(failed)} failed: " + ", ".join(f"{k} {v}" for k, v in kinds.items())
 
 
 def cannot_write(directory: Path) -> str | None:
@@ -275,8 +301,63 @@ class StudySession:
             progress=settings.progress if progress is None else progress,
             desc=desc or self.study_id, backend=settings.executor,
             dask_address=settings.dask_address or None,
+            submitit=self.submitit_options(),
             on_result=lambda batch: self.write(self.records(batch, overrides_of)),
         )
+
+    def run_design_rows(
+        self,
+        rows: Sequence[Mapping[str, object]],
+        evaluate: Callable[[int, dict], dict],
+        *,
+        overrides_of: Callable[[int], list[str]],
+        resume: bool,
+        force: bool,
+        name: str,
+    ) -> pd.DataFrame:
+        """Run the rows of a fixed design (``rows[i]`` is sample ``i``) that are not
+        stored yet — every row with ``force`` or without ``resume`` — within
+        :meth:`guard`, and :meth:`collect`: the stored rows in sample order. ``name``
+        (the study file's) is for the log."""
+        todo = list(range(len(rows)))
+        if resume and not force:
+            done = self.stored_indices()
+            todo = [i for i in todo if i not in done]
+            if done:
+                log.info("study %s: resuming, %d of %d runs already stored", self.study_id,
+                         len(rows) - len(todo), len(rows))
+        log.info("study %s: %d runs of %s on %d workers (%s) -> %s", self.study_id,
+                 len(todo), name, self.settings.n_jobs, self.settings.executor, self.root)
+        with self.guard(total=len(rows), stored=lambda: len(self.stored_indices())):
+            if todo:
+                self.run([rows[i] for i in todo], evaluate, sample_indices=todo,
+                         overrides_of=overrides_of)
+            frame = self.collect()
+        log.info("study %s: %d rows stored; %s", self.study_id, len(rows),
+                 failure_summary(frame) or "no failures")
+        return frame.sort_values("sample_index").reset_index(drop=True) \
+            if not frame.empty else frame
+
+    def submitit_options(self) -> SubmititOptions | None:
+        """The job array of ``study.executor=submitit`` (None for another executor): its
+        folder ``<study.submitit_folder>/<study id>``, checked to be writable and apart
+        from the store (jobs write their results there; only this process writes the
+        store)."""
+        settings = self.settings
+        if getattr(settings, "executor", None) != "submitit":
+            return None
+        folder = Path(settings.submitit_folder).absolute() / self.study_id
+        if folder.resolve().is_relative_to(self.root.resolve()):
+            raise ValueError(f"study.submitit_folder = {settings.submitit_folder!r} is inside "
+                             f"the study store {self.root}: jobs never write the store; "
+                             "choose a folder outside study.store_dir")
+        reason = cannot_write(folder)
+        if reason:
+            raise ValueError(f"study.submitit_folder = {settings.submitit_folder!r}: cannot "
+                             f"write there ({reason})")
+        return SubmititOptions(str(folder), settings.submitit_cluster,
+                               settings.slurm_partition, settings.timeout_min,
+                               settings.rows_per_job)
 
     def records(self, batch: Sequence[Mapping], overrides_of: Callable[[int], list[str]]
                 ) -> list[dict]:
@@ -319,6 +400,8 @@ class StudySession:
         except _StoreOSError as error:
             raise StoreWriteFailed(error.error, self._count(stored), total, self.root,
                                    unit) from None
+        except ExecutorLost as lost:
+            raise ClusterLost(lost, self._count(stored), total, self.root, unit) from None
 
     @staticmethod
     def _count(stored: Callable[[], int]) -> int | str:

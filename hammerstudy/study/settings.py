@@ -12,13 +12,20 @@ from dataclasses import dataclass
 
 from ..models.validation import check_declared, declared
 
-__all__ = ["StudySettings", "STUDY_KINDS", "DESIGN_KINDS", "SEARCH_KINDS"]
+__all__ = ["StudySettings", "STUDY_KINDS", "DESIGN_KINDS", "SEARCH_KINDS", "UNCERTAINTY_KIND",
+           "STUDY_FILE_KINDS"]
 
 #: Kinds of study that run a design from a study file.
 DESIGN_KINDS = ("grid", "sobol", "morris")
 #: Kinds of study that search: a design optimisation and a calibration.
 SEARCH_KINDS = ("optimize", "calibrate")
-STUDY_KINDS = ("single", *DESIGN_KINDS, *SEARCH_KINDS, "chapter4")
+#: The kind of study that propagates distributions (``hammerstudy.study.uncertainty``).
+UNCERTAINTY_KIND = "uncertainty"
+#: Kinds of study that run from a study file.
+STUDY_FILE_KINDS = (*DESIGN_KINDS, *SEARCH_KINDS, UNCERTAINTY_KIND)
+STUDY_KINDS = ("single", *STUDY_FILE_KINDS, "chapter4")
+#: Where a study's rows run (``hammerstudy.study.runner``; docs/cluster.md).
+EXECUTORS = ("loky", "dask", "submitit")
 
 
 @dataclass(frozen=True)
@@ -29,7 +36,8 @@ class StudySettings:
     design: str = declared("study file: a name in the package's studies (or "
                            "--config-dir) or a path to a .yaml file")
     name: str = declared("study id; empty: <kind>-<design>-<hash of the study>")
-    n: int = declared("Sobol base samples N, a power of two", low=2, high=2**20)
+    n: int = declared("Sobol base samples N (study=uncertainty: rows), a power of two",
+                      low=2, high=2**20)
     second_order: bool = declared("also sample and analyse second-order Sobol indices")
     levels: int = declared("grid levels per factor (Morris: levels of its grid)", low=2,
                            high=64)
@@ -45,18 +53,36 @@ class StudySettings:
     store_dir: str = declared("directory of the study stores (relative: to the working "
                               "directory)")
     progress: bool = declared("show a progress bar with rate and ETA")
-    executor: str = declared("where the rows run", choices=("loky", "dask"))
+    executor: str = declared("where the rows run", choices=EXECUTORS)
     dask_address: str = declared("dask scheduler address (empty: a local cluster)")
     trials: int = declared("search trials of study=optimize|calibrate (0: the study "
                            "file's search.trials)", low=0, high=10**6)
     optuna_storage: str = declared("Optuna storage URL of study=optimize (empty: an SQLite "
                                    "database in the study's store directory)")
+    submitit_folder: str = declared("study.executor=submitit: submitit's job folder (jobs, "
+                                    "results, logs), on a file system the nodes share",
+                                    default="outputs/submitit")
+    submitit_cluster: str = declared("study.executor=submitit: where its jobs run (auto: "
+                                     "SLURM if sbatch is found, else local processes)",
+                                     choices=("auto", "slurm", "local"), default="auto")
+    slurm_partition: str = declared("study.executor=submitit: the SLURM partition (empty: "
+                                    "the cluster's default)", default="")
+    timeout_min: int = declared("study.executor=submitit: each job's time limit", unit="min",
+                                low=1, high=100000, default=60)
+    rows_per_job: int = declared("study.executor=submitit: rows per job (0: the rows "
+                                 "divided over study.n_jobs jobs)", low=0, high=10**6,
+                                 default=0)
 
     def __post_init__(self) -> None:
         check_declared(self, "study")
         if self.n_jobs == 0:
             raise ValueError("study.n_jobs = 0 is out of range: must be >= 1, or -1 for "
                              "every core")
+        if self.executor != "submitit" and (self.slurm_partition or self.rows_per_job):
+            key = "study.slurm_partition" if self.slurm_partition else "study.rows_per_job"
+            raise ValueError(f"{key} has no effect with study.executor={self.executor}: it "
+                             "is read by study.executor=submitit only; drop it or choose "
+                             "that executor")
         if self.name and not _STUDY_NAME.fullmatch(self.name):
             raise ValueError(
                 f"study.name = {self.name!r} is not allowed: must be a plain directory name "

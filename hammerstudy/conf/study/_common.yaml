@@ -16,7 +16,12 @@ conf_level: 0.95
 impute: none           # none | mean | median: failed rows make Sobol analysis refuse unless set
 store_dir: outputs/studies
 progress: true
-executor: loky         # loky (local cores) | dask (study.dask_address, or a LocalCluster)
+executor: loky         # loky (local cores) | dask (study.dask_address, or a LocalCluster) | submitit
 dask_address: ""
+submitit_folder: outputs/submitit   # executor=submitit: job files, shared with the nodes (not the store)
+submitit_cluster: auto # auto (SLURM if sbatch is found, else local) | slurm | local
+slurm_partition: ""    # executor=submitit: the partition (empty: the cluster's default)
+timeout_min: 60        # executor=submitit: each job's time limit [min]
+rows_per_job: 0        # executor=submitit: rows per job (0: the rows divided over study.n_jobs jobs)
 trials: 0              # optimize, calibrate: trials (0: the study file's search.trials)
 optuna_storage: ""     # study=optimize: an Optuna RDB URL (empty: optuna.db in the store)
