@@ -24,7 +24,12 @@ from ..study.execute import check_size, run_design_study, study_id_of
 from ..study.search import open_storage
 from ..study.search_spec import parse_objectives
 from ..study.session import cannot_write
-from ..study.settings import DESIGN_KINDS, SEARCH_KINDS, StudySettings
+from ..study.settings import (
+    DESIGN_KINDS,
+    STUDY_FILE_KINDS,
+    UNCERTAINTY_KIND,
+    StudySettings,
+)
 from ..study.study_file import (
     StudyFile,
     check_fields_read,
@@ -61,9 +66,9 @@ def prepare_study(
     file, overrides and factors. Returns ``(settings, study file, base overrides, base
     case, factors)``."""
     settings = build_study_settings(cfg)
-    if settings.kind not in (*DESIGN_KINDS, *SEARCH_KINDS):
+    if settings.kind not in STUDY_FILE_KINDS:
         raise ValueError(f"study.kind = {settings.kind!r} is not a design study")
-    if settings.kind == "sobol":
+    if settings.kind in ("sobol", UNCERTAINTY_KIND):
         from ..study.design import check_power_of_two
 
         check_power_of_two(settings.n, field="study.n")
@@ -85,6 +90,12 @@ def prepare_study(
             raise ValueError(f"{error} (with the overrides of study file "
                              f"{study_file.path})") from None
         raise
+    if settings.kind == UNCERTAINTY_KIND:
+        from .uncertainty import uncertainty_plan
+
+        plan = uncertainty_plan(settings, study_file, base, case)
+        _check_writable(Path(settings.store_dir), "study.store_dir")
+        return settings, study_file, base, case, plan
     factors = design_factors(study_file, case)
     _check_factors_take_effect(settings, study_file, factors, case, base)
     if settings.kind in DESIGN_KINDS:
@@ -145,6 +156,10 @@ def run_study(cfg: DictConfig, overrides: list[str], group_choices: dict) -> Pat
     """Run the design study of ``cfg.study`` and write its store and report; returns the
     store directory."""
     settings, study_file, base, case, factors = prepare_study(cfg, overrides)
+    if settings.kind == UNCERTAINTY_KIND:
+        from .uncertainty import run_uncertainty
+
+        return run_uncertainty(cfg, settings, study_file, base, case, factors, group_choices)
     if settings.kind == "optimize":
         return _optimize(cfg, settings, study_file, base, case, factors, group_choices)
     if settings.kind == "calibrate":

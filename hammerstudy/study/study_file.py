@@ -68,6 +68,7 @@ FIELDS_READ = {
     "grid": _DESIGN_FIELDS,
     "sobol": _DESIGN_FIELDS,
     "morris": _DESIGN_FIELDS,
+    "uncertainty": _DESIGN_FIELDS,
     "optimize": (*_DESIGN_FIELDS, "objectives", "constraints", "search"),
     "calibrate": ("description", "overrides", "factors", "search", "targets",
                   "fit_groups", "change_weight"),

@@ -1,0 +1,369 @@
+"""The report of an uncertainty study (``report.md`` beside its store): the output
+metrics' distributions, the probability of exceeding the EU exposure values with its
+interval, the regime probabilities, which factor decides an exceedance, and a checked
+surrogate's estimate for small probabilities.
+
+Files: ``report.md``; ``ecdf_<metric>.png`` (the empirical CDF with its simultaneous
+95 % band); ``reports/statistics.csv``, ``reports/exceedance.csv`` and
+``reports/ranking.csv`` (kept out of the store's row tree, so a query over
+``<store>/**/*.parquet`` does not take them for rows).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from ..metrics.exposure import EU_ACTION_VALUE_M_S2, EU_LIMIT_VALUE_M_S2
+from ..sim.catalogue import known_metrics
+from ..study.distributions import UncertainFactor, sample_uncertain
+from ..study.execute import failure_summary
+from ..study.surrogate import (
+    MAX_NOT_WORKING_SHARE,
+    SurrogateExceedance,
+    fit_surrogate,
+    surrogate_exceedance,
+)
+from ..study.uncertainty import UncertaintyRun, aligned
+from ..study.uncertainty_analysis import (
+    NOMINAL_BAND,
+    PERMUTATIONS,
+    PROBABILITY_ABS_TOLERANCE,
+    PROBABILITY_REL_TOLERANCE,
+    Exceedance,
+    bootstrap_statistics,
+    category_probabilities,
+    conditional_at_nominal,
+    dkw_halfwidth,
+    exceedance,
+    exceedance_ranking,
+)
+from .common import (
+    REGIME_NAMES,
+    check_metrics,
+    column_info,
+    column_label,
+    display_label,
+    display_scale,
+    md_table,
+    named,
+    orbit_name,
+    pyplot,
+    save_figure,
+    slug,
+    title_figure,
+)
+
+__all__ = ["write_uncertainty_report", "EXPOSURE_METRIC", "THRESHOLDS", "SURROGATE_SAMPLES"]
+
+log = logging.getLogger("hammerstudy")
+
+#: The metric whose exceedance is the question (A(8) at each row's daily hours).
+EXPOSURE_METRIC = "a8_m_s2"
+#: The EU daily exposure values of Directive 2002/44/EC (action, limit) [m/s²].
+THRESHOLDS = {"action value": EU_ACTION_VALUE_M_S2, "limit value": EU_LIMIT_VALUE_M_S2}
+#: The daily trigger time at which a row's A(8) reaches each EU value [h] (it does not
+#: depend on the row's own hours).
+TIME_TO = {"action value": "time_to_action_value_h", "limit value": "time_to_limit_value_h"}
+#: Metrics every uncertainty report describes, before the study file's outputs.
+ALWAYS = ("handle_acc_hw_rms_m_s2", EXPOSURE_METRIC, *TIME_TO.values())
+#: The surrogate's own sample: 2^17 >= 1e5 points of a scrambled Sobol' sequence.
+SURROGATE_SAMPLES = 2**17
+#: A ranking's p-value below this marks the factor as deciding the event.
+SIGNIFICANT_P = 0.05
+
+
+def _ci(estimate: float, low: float, high: float, digits: str = ".4g") -> str:
+    if not math.isfinite(estimate):
+        return "n/a"
+    return f"{estimate:{digits}} [{low:{digits}}, {high:{digits}}]"
+
+
+def _prob(p: float, low: float, high: float) -> str:
+    if not math.isfinite(p):
+        return "n/a"
+    return f"{p:.3f} [{low:.3f}, {high:.3f}]"
+
+
+def _factor_name(factor: UncertainFactor) -> str:
+    """``"striker mass (`tool.mass_striker_kg`)"``, ``"hand-arm model (`hav`)"``."""
+    if factor.is_group:
+        return f"{column_info(f'group.{factor.name}').name} (`{factor.name}`)"
+    return named(factor.name)
+
+
+def _factor_lines(factors: Sequence[UncertainFactor]) -> list[str]:
+    rows = []
+    for f in factors:
+        info = column_info(f.name)
+        nominal = f.nominal if f.is_group else f"{f.nominal:.6g} {info.unit}"
+        rows.append([_factor_name(f), f.describe(), str(nominal).strip()])
+    return ["## Factors", "",
+            *md_table(["factor", "distribution (absolute values)", "nominal"], rows), ""]
+
+
+def _ecdf_figure(values: np.ndarray, metric: str, path: Path, conf_level: float,
+                 description: str, study_id: str) -> Path:
+    """The empirical CDF of ``values`` with its simultaneous band (DKW), and the EU
+    values on an A(8) axis."""
+    plt = pyplot()
+    x = np.sort(values[np.isfinite(values)]) * display_scale(metric)
+    n = x.size
+    y = np.arange(1, n + 1) / n
+    band = dkw_halfwidth(n, conf_level)
+    fig, ax = plt.subplots(figsize=(6.4, 4.2))
+    ax.step(x, y, where="post", color="tab:blue", label=f"empirical CDF ({n} rows)")
+    ax.fill_between(x, np.clip(y - band, 0, 1), np.clip(y + band, 0, 1), step="post",
+                    color="tab:blue", alpha=0.2,
+                    label=f"{100 * conf_level:.0f} % band (simultaneous, DKW)")
+    if metric == EXPOSURE_METRIC:
+        for (name, value), style in zip(THRESHOLDS.items(), ("--", ":"), strict=True):
+            ax.axvline(value, color="crimson", linestyle=style,
+                       label=f"EU {name} {value:g} m/s²")
+    ax.set_xlabel(display_label(metric))
+    ax.set_ylabel("share of the rows at or below")
+    ax.set_ylim(0, 1.02)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="lower right")
+    title_figure(fig, description, study_id)
+    return save_figure(fig, path)
+
+
+def _statistics_section(run: UncertaintyRun, metrics: Sequence[str], values: dict,
+                        root: Path) -> tuple[list[str], pd.DataFrame]:
+    s = run.settings
+    rows, records = [], []
+    for m in metrics:
+        table = bootstrap_statistics(values[m], num_resamples=s.num_resamples,
+                                     conf_level=s.conf_level, seed=s.seed)
+        rows.append([column_label(m), *[_ci(*table.loc[k]) for k in table.index]])
+        for k in table.index:
+            records.append({"metric": m, "statistic": k, **table.loc[k].to_dict()})
+        _ecdf_figure(values[m], m, root / f"ecdf_{slug(m)}.png", s.conf_level,
+                     run.study_file.description, run.study_id)
+    lines = ["## Output distributions", "",
+             f"Estimate [{100 * s.conf_level:.0f} % percentile-bootstrap interval, "
+             f"{s.num_resamples} resamples] over the rows that ran. Empirical CDFs with "
+             "their simultaneous band: "
+             + ", ".join(f"[{m}](ecdf_{slug(m)}.png)" for m in metrics) + ".", "",
+             *md_table(["metric", "mean", "sd", "5 %", "median", "95 %"], rows), ""]
+    return lines, pd.DataFrame(records)
+
+
+def _convergence_note(e: Exceedance) -> str:
+    if e.converged:
+        return "converged"
+    return (f"**not converged: raise study.n to about {e.rows_needed}** (its interval is "
+            f"wider than ±{PROBABILITY_ABS_TOLERANCE:g} or ±"
+            f"{100 * PROBABILITY_REL_TOLERANCE:.0f} %)")
+
+
+def _exceedance_section(run: UncertaintyRun, a8: np.ndarray, a8_ci: np.ndarray
+                        ) -> tuple[list[str], dict[str, Exceedance]]:
+    s = run.settings
+    results = {name: exceedance(a8, a8_ci, value, conf_level=s.conf_level)
+               for name, value in THRESHOLDS.items()}
+    rows = []
+    for name, e in results.items():
+        rows.append([f"A(8) > {e.threshold:g} m/s² (EU {name})",
+                     f"{e.exceeding} of {e.ran}", _prob(e.p, e.low, e.high),
+                     f"[{e.bound_low:.3f}, {e.bound_high:.3f}] ({e.undecided} undecided)",
+                     _convergence_note(e)])
+    lines = [
+        "## Probability of exceeding the EU exposure values", "",
+        "A(8) of each row is its weighted handle r.m.s. at that row's daily exposure "
+        "time (ISO 5349-1 Eq. 2, one measured axis: a_hv = a_hw). The probability is "
+        f"over the rows that ran, with its {100 * s.conf_level:.0f} % Wilson interval. "
+        "The bounds are over every row of the design, counting as undecided each failed "
+        "row and each row whose A(8) lies within its own 95 % half-width of the value "
+        "(a motion without a period is measured as a long-run mean with an error).", "",
+        *md_table(["event", "rows", "probability [CI]", "bounds over all rows",
+                   "convergence"], rows), ""]
+    return lines, results
+
+
+def _label_section(frame: pd.DataFrame, n: int, conf_level: float) -> list[str]:
+    regimes = frame["regime"].where(frame["status"] != "failed", "failed") \
+        if not frame.empty else pd.Series(dtype=object)
+    missing = n - len(frame)
+    labels = [*regimes.tolist(), *["failed"] * missing]
+    lines = ["## Regimes and orbits", "",
+             f"Share of the {n} rows with each label [{100 * conf_level:.0f} % Wilson "
+             "interval]. A chaotic or quasi-periodic row counts under its dominant "
+             "regime here and under its orbit label below.", ""]
+    table = category_probabilities(labels, conf_level)
+    lines += md_table(["regime", "rows", "probability [CI]"],
+                      [[REGIME_NAMES.get(k, k), int(r.rows), _prob(r.p, r.low, r.high)]
+                       for k, r in table.iterrows()])
+    orbits = frame["orbit"].fillna("failed").where(frame["status"] != "failed", "failed") \
+        if "orbit" in frame else pd.Series(dtype=object)
+    table = category_probabilities([*orbits.tolist(), *["failed"] * missing], conf_level)
+    lines += ["", *md_table(["orbit", "rows", "probability [CI]"],
+                            [[orbit_name(k), int(r.rows), _prob(r.p, r.low, r.high)]
+                             for k, r in table.iterrows()]), ""]
+    return lines
+
+
+def _ranking_section(run: UncertaintyRun, a8: np.ndarray, results: dict[str, Exceedance]
+                     ) -> tuple[list[str], pd.DataFrame]:
+    s = run.settings
+    valid = np.isfinite(a8)
+    lines = ["## Which tolerance to tighten", "",
+             "For each exceedance, the factors ranked by how differently they are "
+             "distributed over the exceeding rows and the others (regional sensitivity: "
+             "the two-sample Kolmogorov-Smirnov distance, a group's option by its index, "
+             f"with a permutation p-value over {PERMUTATIONS} relabellings; *decides* marks p < "
+             f"{SIGNIFICANT_P}). *At nominal* is a conditional estimate, not a "
+             "re-weighting: the probability over the rows whose factor lies within ±"
+             f"{NOMINAL_BAND:g} in probability of its nominal value (the "
+             f"{200 * NOMINAL_BAND:.0f} % of its distribution around it; a discrete "
+             "factor: the rows with its nominal option), beside the overall one.", ""]
+    frames = []
+    names = {f.name: _factor_name(f) for f in run.factors}
+    for name, e in results.items():
+        event = np.where(valid, a8 > e.threshold, False)
+        lines.append(f"### A(8) > {e.threshold:g} m/s² (EU {name}): overall "
+                     f"{_prob(e.p, e.low, e.high)}")
+        lines.append("")
+        if e.exceeding in (0, e.ran):
+            lines += [f"No ranking: {'no' if e.exceeding == 0 else 'every'} row that ran "
+                      "exceeds, so no factor separates the rows.", ""]
+            continue
+        ranking = exceedance_ranking(run.sample, event, valid, seed=s.seed)
+        nominal = conditional_at_nominal(run.sample, event, valid, s.conf_level)
+        table = ranking.join(nominal, how="left")
+        rows = []
+        for factor, r in table.iterrows():
+            decides = "decides" if r.p_value < SIGNIFICANT_P else ""
+            at_nominal = (_prob(r.p, r.low, r.high) + f" ({int(r.rows)} rows)"
+                          if r.rows else r.note or "n/a")
+            rows.append([names[factor], f"{r.ks:.3f}", f"{r.p_value:.3f}", decides,
+                         at_nominal])
+        lines += [*md_table(["factor", "KS distance", "p-value", "", "probability at "
+                             "nominal [CI]"], rows), ""]
+        frames.append(table.reset_index().assign(event=f"a8>{e.threshold:g}"))
+    return lines, (pd.concat(frames) if frames else pd.DataFrame())
+
+
+def _surrogate_inputs(factors: Sequence[UncertainFactor], matrix: np.ndarray) -> np.ndarray:
+    """The sample's matrix with each group factor of more than two options one-hot
+    coded (an option index is not a distance)."""
+    columns = []
+    for j, f in enumerate(factors):
+        if f.is_group and len(f.options) > 2:
+            columns += [(matrix[:, j] == k).astype(float) for k in range(len(f.options))]
+        else:
+            columns.append(matrix[:, j])
+    return np.column_stack(columns)
+
+
+def _surrogate_section(run: UncertaintyRun, a8: np.ndarray,
+                       results: dict[str, Exceedance]) -> list[str]:
+    frame = run.frame
+    regimes = pd.Series("failed", index=range(run.settings.n), dtype=object)
+    if not frame.empty:
+        ok = frame["status"] != "failed"
+        regimes[frame.loc[ok, "sample_index"].to_numpy(dtype=int)] = \
+            frame.loc[ok, "regime"].to_numpy()
+    working = (regimes == "working").to_numpy() & np.isfinite(a8)
+    not_working = 1.0 - working.mean()
+    lines = ["## Surrogate for small probabilities", ""]
+    if working.sum() < 20:
+        return [*lines, f"Not fitted: {int(working.sum())} working rows (it needs 20).", ""]
+    X = _surrogate_inputs(run.factors, run.sample.matrix())
+    surrogate = fit_surrogate(X[working], a8[working], seed=run.settings.seed)
+    fresh = sample_uncertain(run.factors, SURROGATE_SAMPLES, run.settings.seed + 1)
+    X_new = _surrogate_inputs(run.factors, fresh.matrix())
+    estimates: dict[str, SurrogateExceedance] = {
+        name: surrogate_exceedance(surrogate, X_new, e.threshold,
+                                   direct_interval=(e.low, e.high),
+                                   not_working_share=not_working)
+        for name, e in results.items()}
+    lines += [
+        f"Fitted to A(8) over the {int(working.sum())} working rows ({surrogate.why()}; "
+        f"cross-validated RMSE {surrogate.cv_rmse:.3g} m/s², R² {surrogate.cv_r2:.3f}), "
+        f"then evaluated at {SURROGATE_SAMPLES} fresh points of the same distributions "
+        "(a scrambled Sobol' sample of another seed). Its band shifts every prediction "
+        "by the 2.5 and 97.5 % quantiles of the cross-validated residuals. It is not "
+        f"trusted when more than {100 * MAX_NOT_WORKING_SHARE:.0f} % of the rows are not "
+        "working, when its fit is poor or puts rows on the wrong side of the value, or "
+        "when its band and the direct interval do not meet.", ""]
+    rows = []
+    for name, est in estimates.items():
+        e = results[name]
+        rows.append([f"A(8) > {e.threshold:g} m/s²", _prob(e.p, e.low, e.high),
+                     f"{est.p:.4f} [{est.band_low:.4f}, {est.band_high:.4f}]",
+                     f"{100 * est.wrong_side:.1f} %",
+                     "trusted" if est.trusted else "**not trusted**: " + "; ".join(est.flags)])
+    return [*lines, *md_table(["event", "direct [CI]", "surrogate [band]",
+                               "rows across the value (CV)", "verdict"], rows), ""]
+
+
+def _verdict_lines(results: dict[str, Exceedance], statistics: pd.DataFrame) -> list[str]:
+    """The answers first: each exceedance probability, and the daily time that keeps
+    95 % of the rows under each EU value (the 5 % quantile of the time to reach it)."""
+    lines = ["## Verdict", ""]
+    for name, e in results.items():
+        lines.append(f"* **P(A(8) > {e.threshold:g} m/s², the EU {name}) = "
+                     f"{_prob(e.p, e.low, e.high)}** over {e.ran} rows"
+                     + ("." if e.converged else f" (not converged: raise study.n to about "
+                                               f"{e.rows_needed})."))
+    for name, metric in TIME_TO.items():
+        row = statistics[(statistics["metric"] == metric) & (statistics["statistic"] == "q05")]
+        if row.empty or not math.isfinite(float(row["estimate"].iloc[0])):
+            continue
+        r = row.iloc[0]
+        lines.append(f"* At most **{r.estimate:.3g} h** a day [{r.low:.3g}, {r.high:.3g}] on "
+                     f"the trigger keeps 95 % of the tools and conditions under the EU "
+                     f"{name} (the 5 % quantile of the time to reach it).")
+    return [*lines, ""]
+
+
+def write_uncertainty_report(run: UncertaintyRun) -> Path:
+    """Analyse ``run`` and write its report; returns the path of ``report.md``."""
+    frame, root, s = run.frame, Path(run.root), run.settings
+    n = len(run.sample.rows)
+    summary = failure_summary(frame)
+    if frame.empty or (frame["status"] == "failed").all():
+        raise ValueError(f"study {run.study_id}: every one of its {n} rows failed "
+                         f"({summary or 'none stored'}); nothing to analyse")
+    metrics = list(dict.fromkeys([*ALWAYS, *run.study_file.outputs]))
+    check_metrics(metrics, [c for c in frame.columns if c in known_metrics()])
+    values = {m: aligned(frame, n, m) for m in metrics}
+    a8 = values[EXPOSURE_METRIC]
+    a8_ci = aligned(frame, n, f"{EXPOSURE_METRIC}_ci95")
+    wall = float(frame["wall_time_s"].sum()) if "wall_time_s" in frame else math.nan
+    lines = [f"# Uncertainty study {run.study_id}", ""]
+    if run.study_file.description:
+        lines += [" ".join(run.study_file.description.split()), ""]
+    lines += [f"{n} rows (`study.n`), a scrambled Sobol' sample of the factors' "
+              f"distributions (seed {s.seed}); {int((frame['status'] != 'failed').sum())} "
+              f"ran, simulated in {wall:.0f} s of worker time in all."
+              + (f" **Failed runs:** {summary}." if summary else ""), ""]
+    stat_lines, statistics = _statistics_section(run, metrics, values, root)
+    exceed_lines, results = _exceedance_section(run, a8, a8_ci)
+    lines += _verdict_lines(results, statistics) + _factor_lines(run.factors)
+    lines += exceed_lines + stat_lines + _label_section(frame, n, s.conf_level)
+    log.info("study %s: ranking the factors of each exceedance (%d permutations)",
+             run.study_id, PERMUTATIONS)
+    rank_lines, ranking = _ranking_section(run, a8, results)
+    log.info("study %s: fitting and checking the surrogate (%d fresh points)", run.study_id,
+             SURROGATE_SAMPLES)
+    lines += rank_lines + _surrogate_section(run, a8, results)
+    out = root / "reports"
+    out.mkdir(exist_ok=True)
+    statistics.to_csv(out / "statistics.csv", index=False)
+    pd.DataFrame([{"event": f"a8>{e.threshold:g}", **{k: getattr(e, k) for k in (
+        "exceeding", "ran", "total", "p", "low", "high", "undecided", "bound_low",
+        "bound_high", "rows_needed")}} for e in results.values()]).to_csv(
+        out / "exceedance.csv", index=False)
+    if not ranking.empty:
+        ranking.to_csv(out / "ranking.csv", index=False)
+    path = root / "report.md"
+    path.write_text("\n".join(lines) + "\n")
+    return path
