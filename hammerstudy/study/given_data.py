@@ -196,8 +196,21 @@ class PawnIndices:
     notes: list[str] = field(default_factory=list)
 
 
+def _slides_fit(slides: int) -> bool:
+    """Whether ``SALib.analyze.pawn``'s slide edges, ``np.arange(0, 1 + 1/S, 1/S)``, are
+    the ``S + 1`` quantiles of [0, 1]: for S = 6, 9, 21, 24, ... rounding puts one more
+    edge past 1, and SALib's quantiles fail ("Quantiles must be in the range [0, 1]")."""
+    edges = np.arange(0, 1 + 1 / slides, 1 / slides)
+    return edges.size == slides + 1 and edges[-1] <= 1.0
+
+
 def _pawn_slides(n_rows: int) -> int:
-    return int(min(10, max(3, n_rows // 15)))
+    """``n_rows // 15`` clipped to [3, 10], lowered to the next count whose slide edges
+    :func:`_slides_fit`."""
+    slides = int(min(10, max(3, n_rows // 15)))
+    while not _slides_fit(slides):
+        slides -= 1
+    return slides
 
 
 def pawn_medians(X: np.ndarray, y: np.ndarray, slides: int) -> np.ndarray:
@@ -251,7 +264,7 @@ def analyze_pawn(
     the null permute whole clusters, with the ``subset`` label moving with its row's
     output, since rows of one block share coordinates and are not independent.
     ``slides`` (conditioning intervals per factor) defaults to ``n // 15`` clipped to
-    [3, 10]. The point estimates are ``SALib.analyze.pawn``'s medians.
+    [3, 10] (6 and 9 lowered to 5 and 8: :func:`_slides_fit`). The point estimates are ``SALib.analyze.pawn``'s medians.
     """
     from SALib.analyze import pawn as pawn_analyze
 
@@ -281,6 +294,9 @@ def analyze_pawn(
     slides = _pawn_slides(n) if slides is None else int(slides)
     if slides < 2:
         raise ValueError(f"slides must be >= 2, got {slides!r}")
+    if not _slides_fit(slides):
+        raise ValueError(f"slides = {slides} is not allowed: SALib's PAWN slide edges round "
+                         f"past 1 for it; choose {slides - 1} or {slides + 1}")
     D = len(names)
     index = pd.Index(names, name="factor")
     yu = y[use]
