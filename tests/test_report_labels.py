@@ -495,6 +495,21 @@ def test_regime_sensitivity_and_pawn_helpers():
     assert (res.table["PAWN_conf"] > 0).all()
 
 
+@pytest.mark.parametrize("n_rows", [90, 104, 135, 149, 160])
+def test_pawn_runs_at_every_row_count(n_rows):
+    """90-104 working rows gave 6 slides, 135-149 gave 9, where SALib's slide edges
+    (``np.arange(0, 1 + 1/S, 1/S)``) round past 1 and its quantiles fail: a Sobol study
+    at N = 16 stored its 176 rows and then failed in its report. The slides counted
+    for them are five and eight; an explicit 9 is refused in one line."""
+    rng = np.random.default_rng(n_rows)
+    X = rng.uniform(-math.pi, math.pi, (n_rows, 3))
+    res = analyze_pawn(X, ishigami(X), num_resamples=5, num_permutations=3)
+    assert np.isfinite(res.table["PAWN"]).all()
+    assert res.slides == {90: 5, 104: 5, 135: 8, 149: 8, 160: 10}[n_rows]
+    with pytest.raises(ValueError, match="slides = 9 is not allowed"):
+        analyze_pawn(X, ishigami(X), slides=9, num_resamples=5, num_permutations=3)
+
+
 # --------------------------------------------------------------------------------------
 # Morris
 # --------------------------------------------------------------------------------------
