@@ -87,9 +87,9 @@ def uncertainty_plan(settings: StudySettings, study_file: StudyFile, base: Seque
         fixed = [o for o in base if o.partition("=")[0].strip().lstrip("+") == factor.name]
         body = study_file.factors[factor.name]
         if fixed and not (isinstance(body, dict) and body.get("relative") is True):
-            source = ("the study file's overrides" if fixed[-1] in study_file.overrides
-                      else "the command line")
-            raise ValueError(f"{where}: {source} sets {fixed[-1]}, but factors."
+            source = ("its overrides set" if fixed[-1] in study_file.overrides
+                      else "the command line sets")
+            raise ValueError(f"{where}: {source} {fixed[-1]}, but factors."
                              f"{factor.name} draws it in every row: the override would be "
                              "ignored; drop one of them")
     variants = {}

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import logging
 import math
+import os
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -155,17 +156,32 @@ def _statistics_section(run: UncertaintyRun, metrics: Sequence[str], values: dic
     return lines, pd.DataFrame(records)
 
 
-def _convergence_note(e: Exceedance) -> str:
+def _convergence_note(e: Exceedance, seconds_per_row: float, workers: int) -> str:
     if e.converged:
         return "converged"
+    cost = ""
+    if math.isfinite(seconds_per_row) and e.rows_needed:
+        minutes = e.rows_needed * seconds_per_row / max(1, workers) / 60
+        took = f"about {minutes:.0f} min" if minutes >= 1 else "under a minute"
+        cost = (f"; {took} on {workers} workers at this study's "
+                f"{seconds_per_row:.2f} s a row")
     return (f"**not converged: raise study.n to about {e.rows_needed}** (its interval is "
             f"wider than ±{PROBABILITY_ABS_TOLERANCE:g} or ±"
-            f"{100 * PROBABILITY_REL_TOLERANCE:.0f} %)")
+            f"{100 * PROBABILITY_REL_TOLERANCE:.0f} %{cost})")
+
+
+def _seconds_per_row(frame: pd.DataFrame) -> float:
+    """The mean worker time of the stored rows [s]."""
+    if "wall_time_s" not in frame or frame.empty:
+        return math.nan
+    return float(frame["wall_time_s"].mean())
 
 
 def _exceedance_section(run: UncertaintyRun, a8: np.ndarray, a8_ci: np.ndarray
                         ) -> tuple[list[str], dict[str, Exceedance]]:
     s = run.settings
+    per_row = _seconds_per_row(run.frame)
+    workers = s.n_jobs if s.n_jobs > 0 else (os.cpu_count() or 1)
     results = {name: exceedance(a8, a8_ci, value, conf_level=s.conf_level)
                for name, value in THRESHOLDS.items()}
     rows = []
@@ -173,7 +189,7 @@ def _exceedance_section(run: UncertaintyRun, a8: np.ndarray, a8_ci: np.ndarray
         rows.append([f"A(8) > {e.threshold:g} m/s² (EU {name})",
                      f"{e.exceeding} of {e.ran}", _prob(e.p, e.low, e.high),
                      f"[{e.bound_low:.3f}, {e.bound_high:.3f}] ({e.undecided} undecided)",
-                     _convergence_note(e)])
+                     _convergence_note(e, per_row, workers)])
     lines = [
         "## Probability of exceeding the EU exposure values", "",
         "A(8) of each row is its weighted handle r.m.s. at that row's daily exposure "
@@ -196,6 +212,11 @@ def _label_section(frame: pd.DataFrame, n: int, conf_level: float) -> list[str]:
              f"Share of the {n} rows with each label [{100 * conf_level:.0f} % Wilson "
              "interval]. A chaotic or quasi-periodic row counts under its dominant "
              "regime here and under its orbit label below.", ""]
+    steady = frame.get("cfg.sim.steady")
+    if steady is not None and (steady == "window").any():
+        lines += [f"{int((steady == 'window').sum())} rows were measured over a fixed "
+                  "window (`sim.steady=window`): their orbit is `not_converged` by "
+                  "definition, as a window is not an orbit.", ""]
     table = category_probabilities(labels, conf_level)
     lines += md_table(["regime", "rows", "probability [CI]"],
                       [[REGIME_NAMES.get(k, k), int(r.rows), _prob(r.p, r.low, r.high)]
@@ -234,6 +255,8 @@ def _ranking_section(run: UncertaintyRun, a8: np.ndarray, results: dict[str, Exc
             lines += [f"No ranking: {'no' if e.exceeding == 0 else 'every'} row that ran "
                       "exceeds, so no factor separates the rows.", ""]
             continue
+        log.info("study %s: ranking the factors of A(8) > %g (%d permutations)",
+                 run.study_id, e.threshold, PERMUTATIONS)
         ranking = exceedance_ranking(run.sample, event, valid, seed=s.seed)
         nominal = conditional_at_nominal(run.sample, event, valid, s.conf_level)
         table = ranking.join(nominal, how="left")
@@ -275,6 +298,8 @@ def _surrogate_section(run: UncertaintyRun, a8: np.ndarray,
     lines = ["## Surrogate for small probabilities", ""]
     if working.sum() < 20:
         return [*lines, f"Not fitted: {int(working.sum())} working rows (it needs 20).", ""]
+    log.info("study %s: fitting and checking the surrogate (%d fresh points)", run.study_id,
+             SURROGATE_SAMPLES)
     X = _surrogate_inputs(run.factors, run.sample.matrix())
     surrogate = fit_surrogate(X[working], a8[working], seed=run.settings.seed)
     fresh = sample_uncertain(run.factors, SURROGATE_SAMPLES, run.settings.seed + 1)
@@ -349,18 +374,15 @@ def write_uncertainty_report(run: UncertaintyRun) -> Path:
     exceed_lines, results = _exceedance_section(run, a8, a8_ci)
     lines += _verdict_lines(results, statistics) + _factor_lines(run.factors)
     lines += exceed_lines + stat_lines + _label_section(frame, n, s.conf_level)
-    log.info("study %s: ranking the factors of each exceedance (%d permutations)",
-             run.study_id, PERMUTATIONS)
     rank_lines, ranking = _ranking_section(run, a8, results)
-    log.info("study %s: fitting and checking the surrogate (%d fresh points)", run.study_id,
-             SURROGATE_SAMPLES)
     lines += rank_lines + _surrogate_section(run, a8, results)
     out = root / "reports"
     out.mkdir(exist_ok=True)
     statistics.to_csv(out / "statistics.csv", index=False)
     pd.DataFrame([{"event": f"a8>{e.threshold:g}", **{k: getattr(e, k) for k in (
         "exceeding", "ran", "total", "p", "low", "high", "undecided", "bound_low",
-        "bound_high", "rows_needed")}} for e in results.values()]).to_csv(
+        "bound_high")}, "rows_needed": e.rows_needed or pd.NA}
+        for e in results.values()]).astype({"rows_needed": "Int64"}).to_csv(
         out / "exceedance.csv", index=False)
     if not ranking.empty:
         ranking.to_csv(out / "ranking.csv", index=False)

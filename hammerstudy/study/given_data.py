@@ -264,7 +264,8 @@ def analyze_pawn(
     the null permute whole clusters, with the ``subset`` label moving with its row's
     output, since rows of one block share coordinates and are not independent.
     ``slides`` (conditioning intervals per factor) defaults to ``n // 15`` clipped to
-    [3, 10] (6 and 9 lowered to 5 and 8: :func:`_slides_fit`). The point estimates are ``SALib.analyze.pawn``'s medians.
+    [3, 10] (6 and 9 lowered to 5 and 8: :func:`_slides_fit`). The point estimates are
+    ``SALib.analyze.pawn``'s medians.
     """
     from SALib.analyze import pawn as pawn_analyze
 

@@ -168,8 +168,8 @@ class Surrogate:
         """Which candidate was kept and by how much."""
         ranked = sorted(self.candidates.items(), key=lambda kv: kv[1])
         shown = ", ".join(f"{k} {v:.3g}" for k, v in ranked)
-        return (f"{self.kind}: the smaller {CV_FOLDS}-fold cross-validated RMSE "
-                f"({shown})")
+        return (f"the {self.kind} is kept: its {CV_FOLDS}-fold cross-validated RMSE is "
+                f"the smaller ({shown})")
 
 
 def fit_surrogate(X: np.ndarray, y: np.ndarray, *, seed: int = 0) -> Surrogate:

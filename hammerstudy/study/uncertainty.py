@@ -102,7 +102,8 @@ def uncertain_factors(study_file: StudyFile, case: Case, *,
         if group in group_nominals:
             raise ValueError(f"{where}: factors.{name}: {group} is itself a factor (its "
                              f"option is drawn), so {name} has no single value to vary; "
-                             f"fix it in the options' config, or drop one of the two")
+                             f"set it in each option's own file (e.g. hav/<option>.yaml, with "
+                             f"--config-dir for your own), or drop one of the two")
         try:
             nominal = case.numeric(name)
         except ValueError as error:
