@@ -2,7 +2,17 @@
 
 from __future__ import annotations
 
+import contextlib
+import importlib
+import io
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
 import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
 
 #: A small design study: two factors around the nominal tool, fixed 0.5 s windows.
 SHORT_DESIGN = (
@@ -21,3 +31,66 @@ def short_design(tmp_path_factory):
     path = tmp_path_factory.mktemp("studies") / "short_design.yaml"
     path.write_text(SHORT_DESIGN)
     return path
+
+
+@pytest.fixture(scope="session")
+def shared_short_design(tmp_path_factory):
+    """:data:`SHORT_DESIGN` at one path for the whole session (the study of
+    :func:`short_sobol_store` and the tests that compare with it read the same file)."""
+    path = tmp_path_factory.mktemp("shared_studies") / "short_design.yaml"
+    path.write_text(SHORT_DESIGN)
+    return path
+
+
+def short_sobol_command(design, store, *extra: str) -> list[str]:
+    """The command line of the small Sobol study: :data:`SHORT_DESIGN`, N = 8 (32 runs),
+    study id ``s``, stored under ``store``."""
+    return [sys.executable, "-m", "hammerstudy", "study=sobol", f"study.design={design}",
+            "study.n=8", "study.name=s", f"study.store_dir={store}", "study.progress=false",
+            f"hydra.run.dir={store}/run", *extra]
+
+
+@pytest.fixture(scope="session")
+def short_sobol_store(shared_short_design, tmp_path_factory):
+    """The store directory of one clean run of :func:`short_sobol_command`, shared by the
+    tests that compare with a clean study or resume one (they copy it before they
+    change it: :func:`copy_store`)."""
+    store = tmp_path_factory.mktemp("short_sobol")
+    done = subprocess.run(short_sobol_command(shared_short_design, store), cwd=ROOT,
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    return store
+
+
+def copy_store(store, to):
+    """A copy of a study's store directory (``to`` must not exist)."""
+    shutil.copytree(store, to)
+    return to
+
+
+def run_main(module: str, args, *, cwd=None) -> subprocess.CompletedProcess:
+    """``python -m MODULE ARGS`` as a call of the module's ``main`` in this process, with
+    its stdout, stderr and exit code as a :class:`subprocess.CompletedProcess` (a child
+    costs seconds of imports). ``hammerstudy`` is the app (``hammerstudy.app.main``,
+    which reads ``sys.argv``); the other entry points take ``argv``. ``cwd``: run in
+    that directory. A child is still needed for what a process does on its own: its
+    real exit status, signals, environment variables read at start-up."""
+    entry = importlib.import_module({"hammerstudy": "hammerstudy.app.main"}.get(module, module))
+    args = [str(a) for a in args]
+    out, err = io.StringIO(), io.StringIO()
+    saved = sys.argv
+    sys.argv = [module, *args]
+    code = 0
+    try:
+        with contextlib.ExitStack() as stack:
+            if cwd is not None:
+                stack.enter_context(contextlib.chdir(cwd))
+            stack.enter_context(contextlib.redirect_stdout(out))
+            stack.enter_context(contextlib.redirect_stderr(err))
+            returned = entry.main() if module == "hammerstudy" else entry.main(args)
+            code = int(returned or 0)
+    except SystemExit as stop:  # argparse (--help, usage errors) and the app's exits
+        code = stop.code if isinstance(stop.code, int) else int(stop.code is not None)
+    finally:
+        sys.argv = saved
+    return subprocess.CompletedProcess([module, *args], code, out.getvalue(), err.getvalue())

@@ -59,6 +59,7 @@ def test_every_other_option_composes(group, option):
 GOLDEN = json.loads((ROOT / "tests" / "golden" / "metrics.json").read_text())
 
 
+@pytest.mark.slow
 def test_single_run_writes_metrics_store_and_rerun_recording(tmp_path):
     """The nominal run from the command line: the working cycle on the converged golden
     run's stable orbit and period, stored as an ok row, with its a_hw (0.2 %) and the
@@ -82,6 +83,7 @@ def test_single_run_writes_metrics_store_and_rerun_recording(tmp_path):
     assert (tmp_path / "run.rrd").stat().st_size > 10_000
 
 
+@pytest.mark.slow
 def test_multirun_collects_every_job_also_a_failed_one(tmp_path):
     """A 2 x 2 sweep where one crank radius drives the piston into the striker: that
     job fails with its reason, the others are stored, the collect step still runs."""
@@ -125,6 +127,7 @@ def _sobol(design: Path, store: Path, *extra: str) -> pd.DataFrame:
     return pd.read_parquet(store / "test" / "results.parquet").sort_values("sample_index")
 
 
+@pytest.mark.slow
 def test_sobol_study_end_to_end(small_design, tmp_path):
     """The stored rows are the design's rows (each sample index holds its Saltelli
     row's factor values and that configuration's metrics), and the report's indices

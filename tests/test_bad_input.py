@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from conftest import run_main
 
 ROOT = Path(__file__).resolve().parents[1]
 SHORT = ("sim.duration_s=0.5", "sim.measure_s=0.2")
@@ -46,25 +47,7 @@ def _run(module: str, args: list[str]) -> subprocess.CompletedProcess:
 
 def _run_in_process(module: str, args: list[str]) -> subprocess.CompletedProcess:
     """``python -m module args`` as a call of the module's ``main`` in this process."""
-    import contextlib
-    import importlib
-    import io
-
-    entry = importlib.import_module({"hammerstudy": "hammerstudy.app.main"}.get(module, module))
-    stdout, stderr = io.StringIO(), io.StringIO()
-    saved = sys.argv
-    sys.argv = [module, *args]
-    code = 0
-    try:
-        with contextlib.redirect_stdout(stdout), contextlib.redirect_stderr(stderr):
-            returned = entry.main() if module == "hammerstudy" else entry.main(args)
-            code = int(returned or 0)
-    except SystemExit as exit_:
-        code = exit_.code if isinstance(exit_.code, int) else 1
-    finally:
-        sys.argv = saved
-    return subprocess.CompletedProcess([module, *args], code, stdout.getvalue(),
-                                       stderr.getvalue())
+    return run_main(module, args)
 
 
 @dataclass(frozen=True)
@@ -600,7 +583,15 @@ def _check_one_line(done: subprocess.CompletedProcess, field: str, allowed: tupl
     )
 
 
-@pytest.mark.parametrize("case", CORPUS, ids=IDS)
+#: The cases of the fast subset (``-m "not slow"``): the subprocess ones and the first
+#: of each kind (the id's first word); every case runs in the whole suite.
+FAST_CASES = SUBPROCESS_CASES | {next(c.id for c in CORPUS if c.id.split("-")[0] == kind)
+                                 for kind in dict.fromkeys(c.id.split("-")[0] for c in CORPUS)}
+
+
+@pytest.mark.parametrize("case", [
+    pytest.param(case, id=case.id, marks=() if case.id in FAST_CASES else pytest.mark.slow)
+    for case in CORPUS])
 def test_bad_input_is_one_line_naming_the_field(case, corpus_results):
     _check_one_line(corpus_results[case.id], case.field, case.allowed)
 
@@ -618,7 +609,7 @@ def test_bad_input_leaves_no_result_behind(corpus_results, scratch):
 
 @pytest.mark.parametrize("speed", ["1000", "3000"])
 def test_speed_outside_range_is_allowed_when_asked(speed, tmp_path):
-    done = _run(
+    done = _run_in_process(
         "hammerstudy",
         [
             f"tool.speed_bpm={speed}",
@@ -631,6 +622,7 @@ def test_speed_outside_range_is_allowed_when_asked(speed, tmp_path):
     assert (tmp_path / "metrics.json").is_file()
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "args",
     [["tool.mass_body_kg=-1"], ["hav=nope"], ["tool.speed_bmp=1"]],
@@ -760,8 +752,8 @@ def test_a_key_given_twice_warns_in_one_line_and_the_last_value_runs(tmp_path):
     names the key and both values."""
     import json
 
-    done = _run("hammerstudy", ["tool.speed_bpm=1500", *SHORT, "tool.speed_bpm=1600",
-                                f"hydra.run.dir={tmp_path}"])
+    done = _run_in_process("hammerstudy", ["tool.speed_bpm=1500", *SHORT,
+                                           "tool.speed_bpm=1600", f"hydra.run.dir={tmp_path}"])
     assert done.returncode == 0, done.stderr
     lines = done.stderr.strip().splitlines()
     assert lines == ["hammerstudy: warning: tool.speed_bpm is given twice (1500, then 1600): "

@@ -15,6 +15,7 @@ from hammerstudy.sim.continuation import continue_steady_state
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
 
+@pytest.mark.slow
 def test_report_writes_the_csv_and_one_diagram_per_metric(tmp_path):
     out = tmp_path / "diagram"
     done = subprocess.run(

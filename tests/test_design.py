@@ -317,3 +317,109 @@ def test_morris_screening_ranks_ishigami():
     assert list(res.index[:2]) in (["x1", "x2"], ["x2", "x1"]) and res.index[2] == "x3"
     assert res.loc["x3", "mu_star"] < min(res.loc["x1", "mu_star"], res.loc["x2", "mu_star"])
     assert res.loc["x3", "sigma"] > 0  # x3 acts only through its interaction with x1
+
+
+def test_indices_do_not_change_with_an_offset_of_the_output(ishigami_runs):
+    """Sobol' indices are those of the output's variance: y + 1000 (a metric like
+    P_UC, large beside its spread) has Ishigami's indices, not the constant output's
+    NaN."""
+    problem, _, _, records, _ = ishigami_runs[1]
+    y = outputs_from_records(records, ["y"])["y"]
+    plain = analyze_sobol(problem, {"y": y}, num_resamples=100)["y"].table
+    offset = analyze_sobol(problem, {"y": y + 1000.0}, num_resamples=100)["y"]
+    assert not offset.notes
+    np.testing.assert_allclose(offset.table.loc[plain.index].to_numpy(), plain.to_numpy(),
+                               rtol=1e-6, atol=1e-9)
+
+
+def test_report_states_the_ci_level_and_the_second_order_indices(ishigami_runs):
+    problem, _, _, records, _ = ishigami_runs[1]
+    y = outputs_from_records(records, ["y"])["y"]
+    res = analyze_sobol(problem, {"y": y}, num_resamples=100, conf_level=0.9)
+    text = sobol_report(res)
+    assert "== y: N=1024 base samples, 8192 runs, 90% bootstrap CI (100 resamples)" in text
+    lines = text.splitlines()
+    s2 = lines.index("   S2:")  # every pair, the largest first: Ishigami's x1-x3 (0.244)
+    assert lines[s2 + 1].startswith("   x1 x x3: 0.2") and len(lines) == s2 + 4
+    # the tidy frame: S1 and ST of every factor as in the table, and the three S2 pairs
+    long = res["y"].to_long().set_index(["index", "factor"])
+    for index in ("S1", "ST"):
+        for factor, row in res["y"].table.iterrows():
+            assert long.loc[(index, factor), "value"] == row[index]
+            assert long.loc[(index, factor), "conf"] == row[f"{index}_conf"]
+    assert len(long) == 3 + 3 + 3
+
+
+def test_a_row_count_that_fits_the_other_block_says_so():
+    """Three factors: Saltelli blocks of 8 rows (second order) and 5 (first order)."""
+    from hammerstudy.study.sensitivity import _design_size
+
+    with pytest.raises(ValueError, match=r"block 8 for 3 factors with "
+                                         r"calc_second_order=True; it fits calc_second_order="
+                                         r"False$"):
+        _design_size({"num_vars": 3}, 5 * 1001, True)
+    with pytest.raises(ValueError, match=r"calc_second_order=True$"):
+        _design_size({"num_vars": 3}, 5 * 1001 + 1, True)
+    assert _design_size({"num_vars": 3}, 8 * 64, True) == (64, 8)
+
+
+def test_convergence_takes_every_n_from_2_to_the_design_size(ishigami_runs):
+    problem, _, _, records, _ = ishigami_runs[1]
+    y = outputs_from_records(records, ["y"])["y"]
+    conv = convergence(problem, y, ns=[2, 1024], num_resamples=20)
+    assert sorted(set(conv["n"])) == [2, 1024]
+    for bad in (1, 2048, 2.0):
+        with pytest.raises(ValueError, match=r"each n must be an integer in \[2, 1024\]"):
+            convergence(problem, y, ns=[bad], num_resamples=20)
+
+
+@pytest.mark.parametrize(("n", "half_width", "expected"), [
+    (64, 0.2, 256),    # 64 (0.2 / 0.1)^2 = 256
+    (100, 0.15, 256),  # 225, up to the next power of two
+    (64, 0.05, 128),   # already below the target: the next design, 2 n
+    (64, float("nan"), 128),
+    (1000, 0.5, 32768),  # 25 000
+])
+def test_suggested_n_by_hand(n, half_width, expected):
+    from hammerstudy.study.sensitivity import suggest_n
+
+    assert suggest_n(n, half_width, target=0.1) == expected
+
+
+def test_design_sizes_and_rows_by_hand():
+    """The runs of each design kind (README's table: a Sobol' study of the nine design
+    parameters at N = 1024 is 1024 x (9 + 2) runs, Morris 16 x (9 + 1)), and the rows
+    each kind samples."""
+    from types import SimpleNamespace
+
+    from hammerstudy.study.execute import check_size, sample_design
+
+    def settings(kind, **values):
+        base = dict(levels=3, n=1024, second_order=False, trajectories=16, seed=0)
+        return SimpleNamespace(kind=kind, **{**base, **values})
+
+    assert check_size(settings("grid"), 2) == 9
+    assert check_size(settings("grid", levels=5), 3) == 125
+    assert check_size(settings("sobol"), 9) == 11_264
+    assert check_size(settings("sobol", second_order=True), 9) == 1024 * 20
+    assert check_size(settings("morris"), 9) == 160
+    factors = ISHIGAMI_FACTORS[:2]
+    for kind, expected in (("grid", 9), ("sobol", 16 * 4), ("morris", 16 * 3)):
+        chosen = settings(kind, n=16, levels=3 if kind == "grid" else 4)
+        problem, samples, rows = sample_design(chosen, factors)
+        assert len(rows) == expected == check_size(chosen, 2), kind
+        assert (problem is None) == (kind == "grid") and (samples is None) == (kind == "grid")
+    with pytest.raises(ValueError, match="not a design study"):
+        sample_design(settings("optimize"), factors)
+
+
+def test_failure_summary_counts_the_failed_rows_by_kind():
+    import pandas as pd
+
+    from hammerstudy.study.execute import failure_summary
+
+    frame = pd.DataFrame({"status": ["ok", "weak-regime", "failed", "failed", "failed", "ok"],
+                          "error_kind": [None, None, "diverged", "timeout", "diverged", None]})
+    assert failure_summary(frame) == "3 failed: diverged 2, timeout 1"
+    assert failure_summary(frame[frame["status"] != "failed"]) == ""
+    assert failure_summary(pd.DataFrame()) == ""

@@ -60,6 +60,7 @@ def _ishigami_rows(n: int = 16) -> list[dict]:
 
 
 # --- dask --------------------------------------------------------------------------------
+@pytest.mark.slow
 def test_ishigami_on_dask_local_cluster_matches_loky():
     _distributed()
     rows = _ishigami_rows()
@@ -79,6 +80,7 @@ def test_ishigami_on_dask_local_cluster_matches_loky():
     assert sorted(r["sample_index"] for r in streamed) == list(range(len(rows)))
 
 
+@pytest.mark.slow
 def test_dask_scheduler_address_matches_loky():
     distributed = _distributed()
     rows = _ishigami_rows(8)
@@ -100,6 +102,7 @@ def test_dask_scheduler_address_matches_loky():
     assert dask == loky
 
 
+@pytest.mark.slow
 def test_dask_workers_limit_blas_threads_and_leave_parent_env_alone():
     _distributed()
     before = {var: os.environ.get(var) for var in _THREAD_VARS}
@@ -112,6 +115,7 @@ def test_dask_workers_limit_blas_threads_and_leave_parent_env_alone():
     assert {var: os.environ.get(var) for var in _THREAD_VARS} == before
 
 
+@pytest.mark.slow
 def test_dask_failure_isolated_like_loky():
     _distributed()
     rows = _ishigami_rows(2)[:6]
@@ -122,6 +126,7 @@ def test_dask_failure_isolated_like_loky():
     assert all(r["status"] == "ok" for i, r in enumerate(dask) if i != 3)
 
 
+@pytest.mark.slow
 def test_dask_lost_worker_fails_its_batch_only():
     _distributed()
     import dask

@@ -44,10 +44,14 @@ RUNTIME = {
     "hammerstudy.sim.continuation": ("hydra", "omegaconf", "pandas"),
     "hammerstudy.study.search": ("hydra", "omegaconf"),
     "hammerstudy.study.calibrate": ("hydra", "omegaconf"),
+    "hammerstudy.study.uncertainty": ("hydra", "omegaconf"),
+    "hammerstudy.study.surrogate": ("hydra", "omegaconf"),
+    "hammerstudy.report.uncertainty": ("hydra", "omegaconf"),
     "hammerstudy": ("hydra", "omegaconf", "pandas", "numba", "scipy"),
 }
 
 
+@pytest.mark.slow
 def test_import_linter_contracts_are_kept():
     executable = shutil.which("lint-imports") or str(Path(sys.executable).parent / "lint-imports")
     done = subprocess.run([executable], cwd=ROOT, capture_output=True, text=True, timeout=300)
@@ -91,6 +95,7 @@ def imported_at_run_time() -> dict[str, list[str]]:
     return json.loads(done.stdout)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("module", "forbidden"), RUNTIME.items(), ids=list(RUNTIME))
 def test_layer_imports_nothing_above_it_at_run_time(module, forbidden, imported_at_run_time):
     assert imported_at_run_time[module] == [], f"{module} imports {imported_at_run_time[module]}"

@@ -78,6 +78,29 @@ def test_wh_at_exact_band_centres_matches_table_a2_to_its_rounding():
         assert abs(value - table) <= _half_unit_in_last_digit(table), (centre, value, table)
 
 
+def test_table_a2_lists_the_preferred_third_octave_centres():
+    """The nominal band centres of ISO 5349-1 Table A.2: the ISO 266 preferred numbers
+    of 10^(n/10) Hz, n = 8 ... 31."""
+    nominal = [f for f, _ in ISO5349_TABLE_A2]
+    assert nominal == [6.3, 8.0, 10.0, 12.5, 16.0, 20.0, 25.0, 31.5, 40.0, 50.0, 63.0, 80.0,
+                       100.0, 125.0, 160.0, 200.0, 250.0, 315.0, 400.0, 500.0, 630.0, 800.0,
+                       1000.0, 1250.0]
+    np.testing.assert_allclose(nominal, EXACT_CENTRES_HZ, rtol=0.03)
+
+
+@pytest.mark.parametrize("f_hz", [1.0, 6.3, 100.0 / (2.0 * math.pi), 80.0, 1250.0])
+def test_complex_wh_is_the_table_a1_transfer_function(f_hz):
+    """W_h(j 2 pi f) from ISO 5349-1 Table A.1 written out here: magnitude and phase."""
+    s = 2j * math.pi * f_hz
+    w1, w2 = 2 * math.pi * 10**0.8, 2 * math.pi * 10**3.1
+    w3 = w4 = 100.0
+    q1 = q2 = 1 / math.sqrt(2)
+    high = 1 / (1 + w1 / (q1 * s) + (w1 / s) ** 2)
+    low = 1 / (1 + s / (q2 * w2) + (s / w2) ** 2)
+    step = (1 + s / w3) / (1 + s / (0.64 * w4) + (s / w4) ** 2)
+    assert complex(wh_weighting_complex(f_hz)) == pytest.approx(high * low * step, rel=1e-12)
+
+
 def test_wh_peak_value_and_frequency():
     """The ISO 5349-1 Annex A formula peaks at ≈ 0.964 near 11.4 Hz (tolerance 0.0005, 0.1 Hz)."""
     frequencies = np.linspace(5.0, 30.0, 250_001)
@@ -216,6 +239,11 @@ def test_daily_exposure_closed_form():
     assert daily_exposure_a8(7.33, 2.0) == pytest.approx(3.665, rel=1e-12)
     assert daily_exposure_a8(5.0, 8.0) == pytest.approx(5.0, rel=1e-15)
     assert np.allclose(daily_exposure_a8(4.0, np.array([0.5, 2.0])), [1.0, 2.0])
+    # a number for numbers (a run's metric), an array for arrays
+    assert type(daily_exposure_a8(5.0, 8.0)) is float
+    assert type(time_to_action_value_h(10.0)) is float
+    assert type(years_to_10pct_blanching(7.0)) is float
+    assert daily_exposure_a8(np.array([4.0, 5.0]), 2.0).shape == (2,)
 
 
 def test_times_to_action_and_limit_values():
@@ -231,6 +259,44 @@ def test_years_to_blanching_iso_annex_c():
     """ISO 5349-1 Annex C: A(8) = 7 m/s² → about 4 years (tolerance 10 %)."""
     assert years_to_10pct_blanching(7.0) == pytest.approx(4.0, rel=0.10)
     assert years_to_10pct_blanching(1.0) == pytest.approx(31.8, rel=1e-15)
+
+
+@pytest.mark.parametrize(("a_hw", "hours", "expected"), [
+    # A(8) = a_hw sqrt(T / 8 h); T to a value A = 8 h (A / a_hw)^2, by hand
+    (1.0, 4.0, "A(8) at 4 h: 0.71 m/s² — below the EU action value; action value "
+               "reached after more than 24 h"),                      # T = 50 h
+    (2.5, 8.0, "A(8) at 8 h: 2.50 m/s² — below the EU action value; action value "
+               "reached after 8.0 h"),                               # at the value: not above
+    (5.0, 4.0, "A(8) at 4 h: 3.54 m/s² — above the EU action value, below the limit "
+               "value; action value reached after 2.0 h, limit after 8.0 h"),
+    (5.0, 8.0, "A(8) at 8 h: 5.00 m/s² — above the EU action value, below the limit "
+               "value; action value reached after 2.0 h, limit after 8.0 h"),
+    (6.0, 4.0, "A(8) at 4 h: 4.24 m/s² — above the EU action value, below the limit "
+               "value; action value reached after 1.4 h, limit after 5.6 h"),  # 1.39 h
+    (20.0, 4.0, "A(8) at 4 h: 14.14 m/s² — above the EU limit value; limit reached "
+                "after 30 min"),                                     # T = 0.5 h
+    (40.0, 1.0, "A(8) at 1 h: 14.14 m/s² — above the EU limit value; limit reached "
+                "after 8 min"),                                      # T = 0.125 h = 7.5 min
+    (0.0, 4.0, "A(8) at 4 h: 0.00 m/s² — below the EU action value; action value "
+               "reached after never"),
+])
+def test_exposure_verdict_by_hand(a_hw, hours, expected):
+    """The one-line verdict of a run: its region (above the limit value, above the action
+    value, below it; a value reached exactly is not above it) and the times, in hours or
+    minutes, that follow from ISO 5349-1 Eq. (2) worked out by hand."""
+    from hammerstudy.metrics.exposure import ExposureSettings, exposure_metrics, exposure_verdict
+
+    metrics = exposure_metrics(a_hw, ExposureSettings(daily_hours=hours))
+    assert exposure_verdict(metrics, hours) == expected
+
+
+def test_third_octave_sampling_too_slow_for_the_top_band_names_it():
+    """The 1250 Hz band (exact centre 1258.93 Hz) ends at 10^3.15 = 1412.54 Hz: a rate
+    of 2500 Hz cannot resolve it, and the message says which band and what rate."""
+    with pytest.raises(ValueError, match=r"^fs_hz = 2500\.0 is out of range: must be > "
+                                         r"2825\.08 Hz, twice the upper edge of the "
+                                         r"1258\.93 Hz band$"):
+        third_octave_band_rms(np.ones(64), 2500.0)
 
 
 def test_vector_sum():

@@ -27,6 +27,7 @@ from types import SimpleNamespace
 import numpy as np
 import pandas as pd
 import pytest
+from conftest import run_main
 
 from hammerstudy import results
 from hammerstudy.study.store import RunStore, record_from_result
@@ -45,16 +46,7 @@ def reports(cwd: Path, *args: str, timeout: float = 90) -> subprocess.CompletedP
 def reports_here(cwd: Path, *args: str) -> subprocess.CompletedProcess:
     """The same command through ``main(argv)`` in this process (a child costs seconds of
     imports); for the commands that a check refuses, or that run nothing."""
-    from hammerstudy.app.reports import main
-
-    out, err = io.StringIO(), io.StringIO()
-    with contextlib.chdir(cwd), contextlib.redirect_stdout(out), \
-            contextlib.redirect_stderr(err):
-        try:
-            code = main(list(args))
-        except SystemExit as stop:  # argparse: --help, usage errors
-            code = stop.code if isinstance(stop.code, int) else int(stop.code is not None)
-    return subprocess.CompletedProcess(list(args), code, out.getvalue(), err.getvalue())
+    return run_main(REPORTS, args, cwd=cwd)
 
 
 def one_line(done: subprocess.CompletedProcess, *needles: str, prefix: str = PREFIX) -> str:
@@ -103,6 +95,7 @@ def test_every_override_is_checked_before_any_run(tmp_path, args, needles):
     nothing_ran(tmp_path, done)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("override", ["solver=euler", "sim.rtol=-1"])
 def test_the_issues_overrides_as_a_user_runs_them(tmp_path, override):
     """The two command lines of the issue, which printed a table of nan and exited 0."""

@@ -19,20 +19,19 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
+from conftest import copy_store, short_sobol_command
 
 ROOT = Path(__file__).resolve().parents[1]
 METRICS = ["handle_acc_hw_rms_m_s2", "cutting_force_peak_n", "p_uc_max_pa", "bit_acc_rms_m_s2"]
 
 
 @pytest.fixture(scope="module")
-def design(short_design):
-    return short_design
+def design(shared_short_design):
+    return shared_short_design
 
 
 def _command(design: Path, store: Path, *extra: str) -> list[str]:
-    return [sys.executable, "-m", "hammerstudy", "study=sobol", f"study.design={design}",
-            "study.n=8", "study.name=s", f"study.store_dir={store}", "study.progress=false",
-            f"hydra.run.dir={store}/run", *extra]
+    return short_sobol_command(design, store, *extra)
 
 
 def _run(design: Path, store: Path, *extra: str, env: dict | None = None):
@@ -47,28 +46,36 @@ def _rows(store: Path) -> pd.DataFrame:
 
 
 @pytest.fixture(scope="module")
-def clean(design, tmp_path_factory):
-    store = tmp_path_factory.mktemp("clean")
-    done = _run(design, store)
+def clean(short_sobol_store):
+    """The rows of the session's clean study (:func:`conftest.short_sobol_store`)."""
+    return _rows(short_sobol_store)
+
+
+FAULTS = {"HAMMERSTUDY_FAULTS": "raise@2,diverge@7,crash@11"}
+
+
+@pytest.fixture(scope="module")
+def faulted(design, tmp_path_factory):
+    """The store of the study with three injected failures, run with study.impute=mean
+    (read by one test, copied and resumed by another)."""
+    store = tmp_path_factory.mktemp("faulted")
+    done = _run(design, store, "study.impute=mean", env=FAULTS)
     assert done.returncode == 0, done.stderr
-    return _rows(store)
+    return store
 
 
 @pytest.mark.slow
-def test_injected_failures_are_isolated_and_recorded(design, clean, tmp_path):
+def test_injected_failures_are_isolated_and_recorded(design, clean, faulted, tmp_path):
     """A run that raises, one that diverges and one that kills its worker: the other
     29 rows are present and equal to the clean study's, the three carry their reasons,
     and the Sobol analysis imputes only because it is asked to, saying so."""
-    faults = {"HAMMERSTUDY_FAULTS": "raise@2,diverge@7,crash@11"}
-    refused = _run(design, tmp_path / "a", env=faults)
+    refused = _run(design, tmp_path / "a", env=FAULTS)
     assert refused.returncode == 2
     assert len(refused.stderr.strip().splitlines()) == 1
     assert "study.impute" in refused.stderr and "3 failed" in refused.stderr
     assert "impute='mean'" not in refused.stderr  # the CLI names its own remedy only
 
-    done = _run(design, tmp_path / "b", "study.impute=mean", env=faults)
-    assert done.returncode == 0, done.stderr
-    rows = _rows(tmp_path / "b")
+    rows = _rows(faulted)
     assert rows["sample_index"].tolist() == list(range(32))
     failed = rows[rows["status"] == "failed"].set_index("sample_index")
     assert sorted(failed.index) == [2, 7, 11]
@@ -78,7 +85,7 @@ def test_injected_failures_are_isolated_and_recorded(design, clean, tmp_path):
     good = rows[rows["status"] != "failed"]
     reference = clean.set_index("sample_index").loc[good["sample_index"], METRICS]
     assert (good.set_index("sample_index")[METRICS] == reference).all().all()
-    report = (tmp_path / "b" / "s" / "report.md").read_text()
+    report = (faulted / "s" / "report.md").read_text()
     assert "Imputation" in report and "mean" in report
     assert "3 failed" in report
 
@@ -115,10 +122,9 @@ def test_killed_study_resumes_to_the_clean_result(design, clean, tmp_path):
 
 
 @pytest.mark.slow
-def test_resume_skips_stored_runs_and_force_reruns_them(design, clean, tmp_path):
-    store = tmp_path / "again"
-    first = _run(design, store)
-    assert first.returncode == 0, first.stderr
+def test_resume_skips_stored_runs_and_force_reruns_them(design, clean, short_sobol_store,
+                                                        tmp_path):
+    store = copy_store(short_sobol_store, tmp_path / "again")  # a finished study
     stamp = _rows(store)["finished_at"]
     again = _run(design, store)
     assert again.returncode == 0 and "32 of 32 runs already stored" in again.stdout
@@ -157,19 +163,17 @@ def test_sweep_resumes_in_the_same_sweep_directory(tmp_path):
 
 @pytest.mark.slow
 def test_rerun_after_failures_retries_only_them_and_analyses_one_row_per_sample(
-    design, clean, tmp_path
+    design, clean, faulted, tmp_path
 ):
-    faults = {"HAMMERSTUDY_FAULTS": "raise@2,diverge@7,crash@11"}
-    first = _run(design, tmp_path, "study.impute=mean", env=faults)
-    assert first.returncode == 0, first.stderr
-    again = _run(design, tmp_path)  # no faults now: resume retries the 3 failed rows
+    store = copy_store(faulted, tmp_path / "faulted")  # run with the faults, imputed
+    again = _run(design, store)  # no faults now: resume retries the 3 failed rows
     assert again.returncode == 0, again.stderr
     assert "29 of 32 runs already stored" in again.stdout
-    rows = _rows(tmp_path)
+    rows = _rows(store)
     good = rows[rows["status"] != "failed"].drop_duplicates("sample_index")
     assert good["sample_index"].tolist() == list(range(32))
     assert (good[METRICS].to_numpy() == clean[METRICS].to_numpy()).all()
-    report = (tmp_path / "s" / "report.md").read_text()
+    report = (store / "s" / "report.md").read_text()
     assert "Imputation: none" in report
 
 
@@ -218,10 +222,13 @@ def test_interrupt_ends_in_one_line_and_leaves_no_process_or_temp_part(design, c
 
 
 @pytest.mark.slow
-def test_resume_removes_temporary_parts_a_killed_writer_left(design, clean, tmp_path):
-    store = tmp_path / "stale"
+def test_resume_removes_temporary_parts_a_killed_writer_left(design, short_sobol_store,
+                                                            tmp_path):
+    """A temporary part of a writer that has died is removed when the study is opened
+    again (here a finished study: the resume itself runs nothing)."""
+    store = copy_store(short_sobol_store, tmp_path / "stale")
     parts = store / "s" / "parts"
-    parts.mkdir(parents=True)
+    parts.mkdir(parents=True, exist_ok=True)
     dead = subprocess.Popen([sys.executable, "-c", "pass"])
     dead.wait()
     stale = parts / f".part-20261215T000000000000-{dead.pid}-0123abcd-4567ef01.tmp"

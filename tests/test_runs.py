@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import contextlib
-import io
 import json
 import math
 import os
@@ -14,6 +12,7 @@ from types import SimpleNamespace
 
 import pandas as pd
 import pytest
+from conftest import run_main
 
 from hammerstudy import results
 from hammerstudy.study.store import RunStore, record_failure, record_from_result
@@ -54,16 +53,7 @@ def cli(cwd: Path, *args: str, env: dict | None = None) -> subprocess.CompletedP
     export sets MLflow's environment variables for the process it runs in."""
     if env or "export" in args:
         return cli_process(cwd, *args, env=env)
-    from hammerstudy.app.runs import main
-
-    out, err = io.StringIO(), io.StringIO()
-    with contextlib.chdir(cwd), contextlib.redirect_stdout(out), \
-            contextlib.redirect_stderr(err):
-        try:
-            code = main(list(args))
-        except SystemExit as stop:  # argparse: --help, usage errors
-            code = stop.code if isinstance(stop.code, int) else int(stop.code is not None)
-    return subprocess.CompletedProcess(list(args), code, out.getvalue(), err.getvalue())
+    return run_main("hammerstudy.app.runs", args, cwd=cwd)
 
 
 def assert_one_line_error(done: subprocess.CompletedProcess, *needles: str) -> str:
@@ -348,6 +338,7 @@ def test_export_without_mlflow_says_how_to_install(tree):
     assert not (tree.cwd / "m.db").exists()
 
 
+@pytest.mark.slow
 def test_browsing_does_not_import_mlflow_and_the_report_layer_no_hydra():
     code = ("import sys, hammerstudy.app.runs, hammerstudy.report.runs\n"
             "print(' '.join(m for m in ('mlflow', 'hydra', 'omegaconf') if m in sys.modules))")

@@ -94,10 +94,12 @@ SEARCH_FILE = (
 )
 
 
-@pytest.mark.slow
-def test_optimize_writes_a_checked_front_and_resumes(tmp_path):
-    import hammerstudy as hs
-
+@pytest.fixture(scope="module")
+def small_search(tmp_path_factory):
+    """The small search run once with the default 2 workers: ``(working directory, its
+    command-line arguments, its store root, the rows it stored)``. The rows are read
+    here, before a test resumes the store with a larger budget."""
+    tmp_path = tmp_path_factory.mktemp("small_search")
     design = tmp_path / "small_search.yaml"
     design.write_text(SEARCH_FILE)
     args = ["study=optimize", f"study.design={design}", f"study.store_dir={tmp_path}/s",
@@ -105,7 +107,14 @@ def test_optimize_writes_a_checked_front_and_resumes(tmp_path):
     done = _hammerstudy(args, tmp_path)
     assert done.returncode == 0, done.stderr
     (root,) = (tmp_path / "s").iterdir()
-    frame = pd.read_parquet(root / "results.parquet")
+    return tmp_path, args, root, pd.read_parquet(root / "results.parquet")
+
+
+@pytest.mark.slow
+def test_optimize_writes_a_checked_front_and_resumes(small_search):
+    import hammerstudy as hs
+
+    tmp_path, args, root, frame = small_search
     assert sorted(frame["sample_index"]) == list(range(8))
     # trial 0 is the nominal design
     nominal = frame[frame["sample_index"] == 0].iloc[0]
@@ -142,19 +151,21 @@ def test_optimize_writes_a_checked_front_and_resumes(tmp_path):
 
 
 @pytest.mark.slow
-def test_optimize_trials_do_not_depend_on_the_worker_count(tmp_path):
+def test_optimize_trials_do_not_depend_on_the_worker_count(small_search, tmp_path):
+    """The same search on 1 worker proposes and stores what it does on 2 (the default,
+    :func:`small_search`)."""
     design = tmp_path / "small_search.yaml"
     design.write_text(SEARCH_FILE)
-    frames = []
-    for jobs in (1, 2):
-        store = tmp_path / f"s{jobs}"
-        done = _hammerstudy(["study=optimize", f"study.design={design}",
-                             f"study.store_dir={store}", f"study.n_jobs={jobs}",
-                             "study.progress=false", f"hydra.run.dir={tmp_path}/r{jobs}"],
-                            tmp_path)
-        assert done.returncode == 0, done.stderr
-        (root,) = store.iterdir()
-        frames.append(pd.read_parquet(root / "results.parquet").sort_values("sample_index"))
+    store = tmp_path / "s1"
+    done = _hammerstudy(["study=optimize", f"study.design={design}",
+                         f"study.store_dir={store}", "study.n_jobs=1",
+                         "study.progress=false", f"hydra.run.dir={tmp_path}/r1"], tmp_path)
+    assert done.returncode == 0, done.stderr
+    (root,) = store.iterdir()
+    two_workers = small_search[3]
+    assert len(two_workers) == 8 and two_workers["sample_index"].is_unique
+    frames = [pd.read_parquet(root / "results.parquet").sort_values("sample_index"),
+              two_workers.sort_values("sample_index")]
     for column in ("cfg.tool.orifice_diameter_m", "cfg.tool.mass_striker_kg",
                    "handle_acc_hw_rms_m_s2", "blow_energy_j"):
         assert np.array_equal(frames[0][column].to_numpy(), frames[1][column].to_numpy())

@@ -275,3 +275,12 @@ def test_bad_options_raise_naming_the_argument():
         root_mean_square(-values)
     with pytest.raises(ValueError, match="denominators"):
         ratio_batch_means(values, values[:-1])
+
+
+def test_batch_settings_are_keywords():
+    """``n_batches`` and ``confidence`` are keyword-only: a positional 20 is refused, not
+    taken as a batch count."""
+    values = np.random.default_rng(3).standard_normal(400)
+    with pytest.raises(TypeError):
+        batch_means(values, 20)
+    assert batch_means(values, n_batches=20) == batch_means(values=values, n_batches=20)

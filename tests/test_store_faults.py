@@ -20,6 +20,7 @@ from types import SimpleNamespace
 
 import pandas as pd
 import pytest
+from conftest import run_main
 
 from hammerstudy.study.session import StoreWriteFailed, StudyInterrupted, StudySession
 from hammerstudy.study.store import RunStore
@@ -67,7 +68,9 @@ def test_a_damaged_store_is_one_line_before_any_run(short_design, tmp_path, dama
     else:
         (store / "s" / "results.parquet").mkdir(parents=True)
         culprit = store / "s" / "results.parquet"
-    done = _run(short_design, store)
+    # refused before any run: the app's main in this process (the real exit code of a
+    # child is checked by the file-size case below)
+    done = run_main("hammerstudy", _command(short_design, store)[3:])
     line = _one_line_error(done, str(culprit), "is not a")
     assert "study.store_dir" in line
     if damage != "study-dir-is-a-file":  # nothing ran, so nothing was stored
@@ -77,14 +80,13 @@ def test_a_damaged_store_is_one_line_before_any_run(short_design, tmp_path, dama
 
 @pytest.mark.slow
 def test_a_file_size_limit_mid_study_keeps_the_rows_and_says_how_to_resume(
-        short_design, tmp_path):
+        shared_short_design, short_sobol_store, tmp_path):
     """``ulimit -f`` just below the size of the collected results of a clean run (the
     parts of a few rows fit, the merged file does not): one line with "File too large"
     and "resume", exit 2, the parts that were written readable; without the limit the
     same command resumes without re-running a row and collects all 32."""
-    clean = _run(short_design, tmp_path / "clean")
-    assert clean.returncode == 0, clean.stderr[-2000:]
-    results_bytes = (tmp_path / "clean" / "s" / "results.parquet").stat().st_size
+    short_design = shared_short_design  # the design of the clean study
+    results_bytes = (short_sobol_store / "s" / "results.parquet").stat().st_size
     store = tmp_path / "store"
     done = _run(short_design, store, limit_bytes=results_bytes - 1500)
     line = _one_line_error(done, "File too large", "run the same command to resume")

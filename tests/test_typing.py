@@ -27,6 +27,7 @@ USE = textwrap.dedent('''
 ''')
 
 
+@pytest.mark.slow
 def test_mypy_sees_the_public_api(tmp_path):
     path = tmp_path / "use.py"
     path.write_text(USE)

@@ -333,6 +333,9 @@ def test_sobol_imputes_the_mean_or_median_of_the_other_rows(ishigami_outputs, ho
     pd.testing.assert_frame_equal(imputed.table, by_hand.table)
     assert imputed.imputed == how and imputed.n_failed == len(FAILED_ROWS)
     assert any(f"{how} of the others ({fill:.6g})" in note for note in imputed.notes)
+    assert y.size == 640  # N = 128, first order, 3 factors: 5 of 640 rows is 0.78 %
+    assert any(note.startswith("imputed 5 failed/NaN rows of 640 (0.78%) with the")
+               for note in imputed.notes), imputed.notes
 
 
 @pytest.mark.parametrize("how", ["mean", "median"])
@@ -540,3 +543,97 @@ def test_filter_on_two_periods_gives_the_table_a2_factor(frequency_hz, table_a2)
     # the steady state is periodic: the output over the second period repeats the first
     np.testing.assert_allclose(weighted[per_period:], weighted[:per_period],
                                atol=1e-3 * amplitude)
+
+
+# --------------------------------------------------------------------------------------
+# the stall verdict and the attractor comparison (mutation benchmark survivors)
+# --------------------------------------------------------------------------------------
+def test_stall_verdict_does_not_depend_on_how_often_it_is_judged():
+    """The motion's stall is judged at every stretch boundary from the start: judged
+    once over the whole sequence, or after every stretch as the run grows it (what
+    ``steady_state`` does), it falls at the same section. A sequence whose repeats
+    tighten (the amplitude halves every 4 sections) and then stop tightening."""
+    from hammerstudy.sim.orbit import (
+        DETECTION_WINDOW,
+        STALLED_STRETCHES,
+        STRETCH_REVOLUTIONS,
+        _Stall,
+    )
+
+    max_period = 4
+    first = DETECTION_WINDOW + max_period
+    n = first + STRETCH_REVOLUTIONS * 12
+    rng = np.random.default_rng(5)
+    amplitude = 0.5 ** (np.minimum(np.arange(n + 1), 48) / 4.0)
+    sections = rng.standard_normal((n + 1, 3)) * amplitude[:, None]
+
+    def unit_weights(state):
+        return np.ones_like(state)
+
+    once = _Stall()
+    once.update(sections, unit_weights, max_period)
+    grown = _Stall()
+    for end in range(first, n + 1, STRETCH_REVOLUTIONS):
+        grown.update(sections[: end + 1], unit_weights, max_period)
+    assert once.at is not None and once.at > 48  # it stalls after the tightening ends
+    assert once.at <= 48 + (STALLED_STRETCHES + 2) * STRETCH_REVOLUTIONS
+    assert (grown.at, grown.stalled, grown.judged) == (once.at, once.stalled, once.judged)
+
+
+def _orbit(label: str, sections, multipliers=(0.5,)) -> SimpleNamespace:
+    return SimpleNamespace(orbit=label, period_revs=1, sections=np.atleast_2d(sections),
+                           floquet_multipliers=np.asarray(multipliers, dtype=complex))
+
+
+@pytest.mark.parametrize(("distance", "same"), [(0.0195, True), (0.0205, False)])
+def test_two_periodic_orbits_are_one_attractor_within_10_tol_over_1_minus_mu(distance, same):
+    """Reach 10 x tol / (1 - |mu|): tol 1e-3 and |mu| 0.5 give 0.02 (unit weights)."""
+    from hammerstudy.sim.orbit import same_attractor
+
+    a = _orbit("periodic", [0.0, 0.0, 0.0])
+    b = _orbit("periodic", [distance] * 3)
+    assert same_attractor(a, b, np.ones(3), 1e-3, {}, {}) is same
+    assert same_attractor(a, _orbit("periodic", [0.0] * 3, (0.5,)), np.ones(3), 1e-3, {}, {})
+
+
+@pytest.mark.parametrize(("change", "ci95", "same"), [
+    (0.0, 0.0, True), (0.009, 0.0, True), (0.011, 0.0, False), (0.03, 0.05, True)])
+def test_two_motions_without_a_period_are_one_attractor_within_1_percent_or_their_cis(
+        change, ci95, same):
+    """a_hw and the P_UC maximum within 1 % of the first, or within the two 95 %
+    half-widths added in quadrature."""
+    from hammerstudy.sim.orbit import same_attractor
+
+    a, b = _orbit("chaotic", [0.0] * 3, ()), _orbit("quasi_periodic", [1.0] * 3, ())
+    first = {"handle_acc_hw_rms_m_s2": 5.0, "p_uc_max_pa": 5e5,
+             "handle_acc_hw_rms_m_s2_ci95": 5.0 * ci95, "p_uc_max_pa_ci95": 5e5 * ci95}
+    second = {"handle_acc_hw_rms_m_s2": 5.0 * (1 + change), "p_uc_max_pa": 5e5 * (1 + change)}
+    assert same_attractor(a, b, np.ones(3), 1e-3, first, second) is same
+    assert same_attractor(a, _orbit("periodic", [0.0] * 3), np.ones(3), 1e-3, first,
+                          first) is False  # a periodic orbit is not a motion without one
+
+
+def test_a_settle_budget_that_runs_out_is_measured_as_not_converged():
+    """sim.max_settle_s of one stretch (8 revolutions at 1830 bpm), shorter than the
+    period detection needs: the run stops settling there, measures the motion as it is
+    and labels it not converged, saying why (it does not go on looking)."""
+    result = hs.simulate(["sim.transient_s=0.05", "sim.max_settle_s=0.05"])
+    assert (result.orbit, result.period_revs) == ("not_converged", 0)
+    assert result.info["note"].startswith("still settling after sim.max_settle_s = 0.05 s")
+    assert result.stats["transient_revs"] == 8.0
+    assert result.stats.get("shooting_revs", 0.0) == 0.0
+
+
+def test_a_period_1_orbit_repeats_every_revolution_and_holds_the_chambers_air():
+    """The nominal orbit (period 1): its revolutions are all the same revolution, so
+    their spread and drift are 0; the chamber's air mass is the mean of rho A_UC x over
+    the period, from the series."""
+    result = hs.simulate([])
+    assert (result.orbit, result.period_revs) == ("periodic", 1)
+    assert result.metrics["cycle_repeat_error"] == 0.0
+    assert result.metrics["cycle_drift"] == 0.0
+    series = result.series
+    area = hs.default_case().tool.upper_chamber_area_m2
+    mass_mg = 1e6 * float((series["upper_chamber_density_kg_m3"] * area
+                           * series["chamber_length_m"]).mean())
+    assert result.metrics["chamber_air_mass_mg"] == pytest.approx(mass_mg, rel=1e-3)
