@@ -340,3 +340,17 @@ def test_out_of_range_message_states_the_range():
         weighted_rms(np.ones(10), -5.0)
     with pytest.raises(ValueError, match=r"exposure_time_h = -1\.0 .*must be in \[0, 24\] h"):
         daily_exposure_a8(5.0, -1.0)
+
+
+def test_exposure_of_an_unknown_a_hw_is_unknown():
+    """NaN in, NaN out: not A(8) = 0 and "never", the verdict of a still tool (a
+    surviving mutant of the mutation run showed the two were not told apart)."""
+    import math
+
+    from hammerstudy.metrics.exposure import EXPOSURE_METRICS, ExposureSettings, exposure_metrics
+
+    unknown = exposure_metrics(math.nan, ExposureSettings(daily_hours=4.0))
+    assert set(unknown) == set(EXPOSURE_METRICS)
+    assert all(math.isnan(v) for v in unknown.values())
+    still = exposure_metrics(0.0, ExposureSettings(daily_hours=4.0))
+    assert still["a8_m_s2"] == 0.0 and still["time_to_limit_value_h"] == math.inf

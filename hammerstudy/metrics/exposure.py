@@ -213,9 +213,12 @@ def exposure_metrics(a_hw_m_s2: float, settings: ExposureSettings) -> dict[str, 
 
     ``a_hw_m_s2`` is the weighted r.m.s. of the one modelled axis, so ``a_hv = a_hw``
     (ISO 5349-1 Eq. 1). A tool that does not vibrate never reaches either EU value:
-    its times and years are infinite.
+    its times and years are infinite. An a_hw that is not a number gives none either
+    (NaN), not the verdict of a tool that does not vibrate.
     """
     a_hv = float(a_hw_m_s2)
+    if math.isnan(a_hv):
+        return dict.fromkeys(EXPOSURE_METRICS, math.nan)
     if not a_hv > 0.0:
         return {"a8_m_s2": 0.0, "time_to_action_value_h": math.inf,
                 "time_to_limit_value_h": math.inf, "years_to_10pct_blanching": math.inf}
