@@ -94,3 +94,17 @@ def run_main(module: str, args, *, cwd=None) -> subprocess.CompletedProcess:
     finally:
         sys.argv = saved
     return subprocess.CompletedProcess([module, *args], code, out.getvalue(), err.getvalue())
+
+
+def wait_for(proc, ready, what: str, timeout: float = 120.0) -> None:
+    """Poll ``ready()`` until it is true; fail if the study process ``proc`` (a
+    ``subprocess.Popen`` with ``stderr=PIPE``) ends first, or after ``timeout`` s."""
+    import time
+
+    deadline = time.monotonic() + timeout
+    while not ready():
+        if proc.poll() is not None:
+            pytest.fail(f"the study ended (exit {proc.returncode}) before {what}: "
+                        f"{proc.stderr.read()}")
+        assert time.monotonic() < deadline, f"no {what} within {timeout:g} s"
+        time.sleep(0.05)

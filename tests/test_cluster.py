@@ -36,6 +36,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 from cluster_processes import THREAD_ENV, LoopbackCluster
+from conftest import wait_for
 
 pytest.importorskip("distributed", reason="needs the 'dask' extra (in dev)")
 
@@ -204,16 +205,6 @@ def test_a_worker_killed_mid_study_loses_no_row_and_duplicates_none(
     _assert_same_rows(rows, loky_rows)
 
 
-def _wait_for(proc: subprocess.Popen, ready, what: str, timeout: float = 120.0) -> None:
-    deadline = time.monotonic() + timeout
-    while not ready():
-        if proc.poll() is not None:
-            pytest.fail(f"the study ended (exit {proc.returncode}) before {what}: "
-                        f"{proc.stderr.read()}")
-        assert time.monotonic() < deadline, f"no {what} within {timeout:g} s"
-        time.sleep(0.05)
-
-
 @pytest.mark.slow
 def test_a_lost_scheduler_is_one_line_and_a_new_one_resumes_exactly(
         design, loky_rows, cluster, tmp_path, monkeypatch):
@@ -229,7 +220,7 @@ def test_a_lost_scheduler_is_one_line_and_a_new_one_resumes_exactly(
         cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
         start_new_session=True)
     try:
-        _wait_for(proc, lambda: any((store / "s" / "parts").glob("part-*.parquet")),
+        wait_for(proc, lambda: any((store / "s" / "parts").glob("part-*.parquet")),
                   "a stored part")
         first.kill(first.scheduler)
         _, stderr = proc.communicate(timeout=120)

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
-from conftest import copy_store, short_sobol_command
+from conftest import copy_store, short_sobol_command, wait_for
 
 ROOT = Path(__file__).resolve().parents[1]
 METRICS = ["handle_acc_hw_rms_m_s2", "cutting_force_peak_n", "p_uc_max_pa", "bit_acc_rms_m_s2"]
@@ -294,16 +294,6 @@ def _start(command: list[str], **env: str) -> subprocess.Popen:
                             env=dict(os.environ, **env))
 
 
-def _wait_for(proc: subprocess.Popen, ready, what: str, timeout: float = 120.0) -> None:
-    deadline = time.monotonic() + timeout
-    while not ready():
-        if proc.poll() is not None:
-            pytest.fail(f"the study ended (exit {proc.returncode}) before {what}: "
-                        f"{proc.stderr.read()}")
-        assert time.monotonic() < deadline, f"no {what} within {timeout:g} s"
-        time.sleep(0.05)
-
-
 def _first_row_stored(store: Path):
     return lambda: any(store.glob("**/parts/part-*.parquet"))
 
@@ -335,7 +325,7 @@ def test_kill_9_of_the_parent_leaves_no_process(design, tmp_path, kind):
         pytest.importorskip("distributed", reason="needs the 'dask' extra")
     proc = _start(_study_command(kind, design, tmp_path), HAMMERSTUDY_FAULTS="slow@*")
     try:
-        _wait_for(proc, _first_row_stored(tmp_path / "store"), "stored row")
+        wait_for(proc, _first_row_stored(tmp_path / "store"), "stored row")
         before = _group_processes(proc.pid)
         assert len(before) >= 3, before  # the study and its two workers at least
         os.kill(proc.pid, signal.SIGKILL)
@@ -357,7 +347,7 @@ def test_kill_9_while_the_workers_start_leaves_no_process(design, tmp_path):
     whose parent died before it set up its watch ends too."""
     proc = _start(_study_command("sobol", design, tmp_path))
     try:
-        _wait_for(proc, lambda: _loky_workers(proc.pid), "loky worker")
+        wait_for(proc, lambda: _loky_workers(proc.pid), "loky worker")
         os.kill(proc.pid, signal.SIGKILL)
         proc.wait(timeout=30)
         left = _gone(proc.pid)
@@ -382,7 +372,7 @@ def test_ctrl_c_again_and_again_while_stopping_still_ends_in_one_line(design, tm
     line, exit code 130 (not death by SIGINT), no process left."""
     proc = _start(_study_command("sobol", design, tmp_path), HAMMERSTUDY_FAULTS="slow@*")
     try:
-        _wait_for(proc, _first_row_stored(tmp_path / "store"), "stored row")
+        wait_for(proc, _first_row_stored(tmp_path / "store"), "stored row")
         sent = 0
         deadline = time.monotonic() + 60
         while proc.poll() is None and time.monotonic() < deadline:
@@ -420,7 +410,7 @@ def test_sigterm_in_the_first_second_ends_in_one_line(design, tmp_path, when):
     try:
         if when == "handler" and os.path.exists(f"/proc/{proc.pid}/status"):
             started = time.monotonic()
-            _wait_for(proc, lambda: _handles_sigterm(proc.pid), "SIGTERM handler", 10.0)
+            wait_for(proc, lambda: _handles_sigterm(proc.pid), "SIGTERM handler", 10.0)
             assert time.monotonic() - started < 1.0
         else:
             time.sleep(1.0)
@@ -439,7 +429,7 @@ def test_sigterm_before_any_row_stops_the_starting_workers(design, tmp_path):
     (0 of 32 runs stored), exit code 143, and the workers gone with it."""
     proc = _start(_study_command("sobol", design, tmp_path))
     try:
-        _wait_for(proc, lambda: _loky_workers(proc.pid), "loky worker")
+        wait_for(proc, lambda: _loky_workers(proc.pid), "loky worker")
         proc.send_signal(signal.SIGTERM)
         _, stderr = proc.communicate(timeout=60)
         assert proc.returncode == 143, (proc.returncode, stderr)
