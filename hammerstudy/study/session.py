@@ -36,8 +36,9 @@ import pandas as pd
 
 from ..sim.case import Case
 from ..sim.run import simulate_case
+from .cluster_executors import SubmititOptions
 from .design import row_overrides
-from .runner import ExecutorLost, SubmititOptions, run_design
+from .runner import ExecutorLost, run_design
 from .settings import StudySettings
 from .store import (
     PARTS_DIR,
