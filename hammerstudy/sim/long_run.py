@@ -46,7 +46,7 @@ from .revolutions import (
     split_revolutions,
     summarise,
 )
-from .settings import SimulationSettings
+from .settings import DETECTION_WINDOW, SimulationSettings
 from .shooting import detect_period
 
 __all__ = ["LongRun", "measure_long_run", "perturbation_of",
@@ -184,8 +184,6 @@ def measure_long_run(integrator: Integrator, state: np.ndarray,
 
 
 def _period(integrator: Integrator, sections: np.ndarray, settings: SimulationSettings):
-    from .orbit import DETECTION_WINDOW
-
     K = settings.max_period_revs
     if sections.shape[0] - 1 < DETECTION_WINDOW + K:
         return None

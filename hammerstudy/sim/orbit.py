@@ -45,7 +45,7 @@ from .revolutions import (
     revolution_values,
     split_revolutions,
 )
-from .settings import SimulationSettings
+from .settings import DETECTION_WINDOW, SimulationSettings
 from .shooting import (
     FixedPoint,
     anderson,
@@ -61,8 +61,6 @@ ORBITS = ("periodic", "neutral", "unstable", "chaotic", "quasi_periodic", "not_c
 #: The labels of a converged, stable (or neutral) periodic orbit.
 PERIODIC = ("periodic", "neutral")
 
-#: Poincaré sections over which a period must repeat to be detected.
-DETECTION_WINDOW = 12
 #: The forward integration runs in stretches of this many revolutions from the start
 #: (sim.transient_s is rounded up to a whole number of them), so the sequence of
 #: sections is the same whatever sim.transient_s is: only when the detection starts

@@ -10,7 +10,11 @@ from dataclasses import dataclass
 
 from ..models.validation import check_declared, declared
 
-__all__ = ["SimulationSettings", "STARTS"]
+__all__ = ["SimulationSettings", "STARTS", "DETECTION_WINDOW"]
+
+#: Poincaré sections over which a period must repeat to be detected (the orbit's
+#: detection, :mod:`hammerstudy.sim.orbit`, and a long run's, :mod:`hammerstudy.sim.long_run`).
+DETECTION_WINDOW = 12
 
 #: How a start begins (``sim.starts``): the static equilibrium with the crank at full
 #: speed (the thesis's start); the settled nominal cycle of the same hand, glove and
