@@ -713,7 +713,7 @@ def test_simulate_raises_a_value_error_naming_the_field(overrides, field):
 
 
 def test_study_keys_a_kind_reads_are_accepted():
-    from hammerstudy.app.errors import check_study_keys
+    from hammerstudy.app.precheck import check_study_keys
 
     check_study_keys("chapter4", ["study.n_jobs=1", "tool.speed_bpm=2000"])
     check_study_keys("single", ["tool.speed_bpm=2000", "study=single"])
@@ -732,7 +732,7 @@ def test_study_keys_a_kind_reads_are_accepted():
 def test_shipped_study_files_pass_their_own_kind(tmp_path):
     """Every shipped study file, with the kind that ships with it, passes every check
     (the declared upper bounds, the fields each kind reads, integer factors)."""
-    from hammerstudy.app.errors import precheck
+    from hammerstudy.app.precheck import precheck
 
     for kind, design in (("grid", "speed_orifice_grid"), ("sobol", "design_sensitivity"),
                          ("morris", "design_sensitivity"),

@@ -448,7 +448,8 @@ def test_submitit_job_array_killed_and_preempted_gives_every_row_once(
 def test_executor_keys_are_checked_before_any_run(design, override, named):
     """A wrong executor key is one line naming it and what is allowed, before any run
     (what ``python -m hammerstudy`` prints with exit code 2)."""
-    from hammerstudy.app.errors import one_line, precheck
+    from hammerstudy.app.errors import one_line
+    from hammerstudy.app.precheck import precheck
 
     with pytest.raises(ValueError) as caught:
         precheck(["study=sobol", f"study.design={design}", "study.n=4", override])

@@ -2,7 +2,8 @@
 
 Statically: import-linter's contracts in pyproject.toml (app > report > study > sim >
 metrics > kernel > models; only the app uses Hydra/OmegaConf; physics, kernel and
-metrics use no pandas, plotting or recording; only the kernel is compiled).
+metrics use no pandas, plotting or recording; only the kernel is compiled; no import
+circles inside a layer).
 At run time: importing a lower layer loads nothing above it, lazy imports included.
 """
 

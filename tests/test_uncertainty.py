@@ -274,7 +274,7 @@ def _study_file(tmp_path: Path, factor_line: str) -> Path:
 
 @pytest.mark.parametrize("case", list(BAD_FACTORS))
 def test_bad_uncertain_factor_is_one_line(case, tmp_path):
-    from hammerstudy.app.errors import precheck
+    from hammerstudy.app.precheck import precheck
 
     line, expected = BAD_FACTORS[case]
     path = _study_file(tmp_path, line)
@@ -288,7 +288,7 @@ def test_bad_uncertain_factor_is_one_line(case, tmp_path):
 
 
 def test_keys_uncertainty_ignores_are_refused():
-    from hammerstudy.app.errors import precheck
+    from hammerstudy.app.precheck import precheck
 
     with pytest.raises(ValueError, match="study.levels has no effect with study=uncertainty"):
         precheck(["study=uncertainty", "study.levels=5"], multirun=False)

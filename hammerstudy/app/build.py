@@ -26,6 +26,7 @@ from ..sim.run import SimulationResult, set_cache_dir, simulate_case
 from ..sim.settings import SimulationSettings
 from ..study.settings import StudySettings
 from .compose import available_options, compose
+from .errors import one_line
 from .schema import ConfigSchema, check_run_options, plain_values
 
 __all__ = [
@@ -221,8 +222,6 @@ def compose_checked(overrides: Sequence[str]) -> DictConfig:
     """Compose, turning OmegaConf's and Hydra's multi-line errors into one-line
     ValueErrors that name the key."""
     from omegaconf.errors import OmegaConfBaseException
-
-    from .errors import one_line
 
     try:
         cfg = compose(overrides)

@@ -1,31 +1,27 @@
 """One-line messages for bad input at the command line.
 
 Hydra reports a bad override with several lines (and the structured-config node it
-failed in); a user wants the key, the value and what is allowed. :func:`precheck`
-composes the command line's overrides the way the run will (each value of a sweep
-separately), converts them into model dataclasses and checks a design study's file,
-so that every bad input stops before Hydra starts, with :func:`one_line`'s message.
-
-It also refuses what would be silently ignored or changed (a study key the chosen kind
-does not read, a sweep ``a,b`` without ``-m``, an override Hydra's lexer cannot read),
-and warns in one line of a key given twice (Hydra keeps the last value).
+failed in); a user wants the key, the value and what is allowed: :func:`one_line`. This
+module also reads the overrides as Hydra's lexer will (:func:`check_override_syntax`:
+a Unicode minus, a non-ASCII key, ``tool..speed_bpm``; :func:`split_sweeps`) and words
+the warning for a key given twice (:func:`duplicate_keys_warning`: Hydra keeps the last
+value). It imports nothing of the app but :mod:`.compose` (for the known keys), so that
+every other module may use it; the check of a whole command line before Hydra starts
+is :func:`hammerstudy.app.precheck.precheck`.
 """
 
 from __future__ import annotations
 
 import difflib
 import re
-import sys
 import unicodedata
 from collections.abc import Sequence
 
 from omegaconf import OmegaConf
 from omegaconf.errors import ConfigAttributeError, ConfigKeyError, ValidationError
 
-from ..study.settings import STUDY_FILE_KINDS
-
-__all__ = ["one_line", "precheck", "split_sweeps", "check_study_keys", "check_override_syntax",
-           "duplicate_keys_warning", "STUDY_KEYS_READ"]
+__all__ = ["one_line", "split_sweeps", "check_override_syntax", "duplicate_keys_warning",
+           "KEY_SHAPE"]
 
 _TYPE_NAMES = {"Float": "a number", "Integer": "an integer", "Boolean": "true or false"}
 
@@ -196,144 +192,3 @@ def duplicate_keys_warning(overrides: Sequence[str]) -> str | None:
             parts.append(f"{key} is given {times} ({', then '.join(values)}): the last, "
                          f"{key}={values[-1]}, is used")
     return "; ".join(parts) or None
-
-
-def _not_a_sweep(key: str, values: list[str], cfg) -> str:
-    """The message for ``key=a,b`` (a sweep) in a single run: what the key takes."""
-    from omegaconf import ListConfig
-    from omegaconf.nodes import FloatNode, IntegerNode
-
-    from .build import CHOICE_GROUPS, config_node
-
-    text = ",".join(values)
-    sweep = f"to run each of {', '.join(values)} as its own job, add -m (--multirun)"
-    if key in CHOICE_GROUPS:
-        return (f"{key} = {text!r} names {len(values)} options where one is expected: "
-                f"choose one, e.g. {key}={values[0]}; {sweep}")
-    node = config_node(cfg, key)
-    if isinstance(node, FloatNode | IntegerNode):
-        wanted = "an integer" if isinstance(node, IntegerNode) else "a number"
-        hint = (f" (a decimal point, not a comma: {key}={'.'.join(values)})"
-                if len(values) == 2 and all(v.isdigit() for v in values) else "")
-        return (f"{key} = {text!r} is a list where {wanted} is expected: write one "
-                f"value{hint}; {sweep}")
-    if isinstance(node, ListConfig):
-        return (f"{key} = {text!r} is a list without brackets: write {key}=[{text}]; "
-                f"{sweep}")
-    return (f"{key} = {text!r} holds {len(values)} values where one is expected: quote it "
-            f"for a text, {key}='{text}'; {sweep}")
-
-
-# ------------------------------------------------------------------ study keys
-_COMMON = ("kind", "design", "name", "n_jobs", "store_dir", "progress", "executor",
-           "dask_address", "submitit_folder", "submitit_cluster", "slurm_partition",
-           "timeout_min", "rows_per_job")
-#: The study keys each kind reads; any other ``study.<key>=...`` on the command line
-#: would be ignored (and would change a design study's id), so it is refused.
-STUDY_KEYS_READ = {
-    "single": (),
-    "chapter4": ("n_jobs",),
-    "grid": (*_COMMON, "levels"),
-    "sobol": (*_COMMON, "n", "second_order", "seed", "num_resamples", "conf_level",
-              "impute"),
-    "morris": (*_COMMON, "levels", "trajectories", "seed", "num_resamples", "conf_level",
-               "impute"),
-    "optimize": (*_COMMON, "trials", "optuna_storage"),
-    "calibrate": (*_COMMON, "trials"),
-    "uncertainty": (*_COMMON, "n", "seed", "num_resamples", "conf_level"),
-}
-
-
-def check_study_keys(kind: str, overrides: list[str]) -> None:
-    """Refuse ``study.<key>=...`` overrides that ``kind`` would ignore, so that
-    ``python -m hammerstudy study.n=128`` (``study=`` forgotten) is not one silent run,
-    and ``study=grid study.trajectories=8`` not a grid with another id."""
-    if kind not in STUDY_KEYS_READ:
-        return
-    used = STUDY_KEYS_READ[kind]
-    for override in overrides:
-        key = override.lstrip("+~").split("=", 1)[0]
-        name = key[len("study."):]
-        if not key.startswith("study.") or name in used:
-            continue
-        if kind == "single":
-            raise ValueError(f"{key} has no effect with study=single (a single run reads no "
-                             "study.* key); choose a study, e.g. study=sobol "
-                             "study.design=design_sensitivity")
-        if kind == "chapter4":
-            raise ValueError(f"{key} has no effect with study=chapter4 (it reads study.n_jobs "
-                             "only); drop it")
-        own = [f"study.{k}" for k in used if k not in _COMMON]
-        readers = [k for k, keys in STUDY_KEYS_READ.items()
-                   if name in keys and k not in ("single", "chapter4")]
-        read_by = (f"{key} is read by study={'|'.join(readers)}" if readers
-                   else f"no study reads {key}")
-        raise ValueError(f"{key} has no effect with study={kind}, which reads "
-                         f"{', '.join(own) or 'no design key'} (and the common study.* "
-                         f"keys): {read_by}; drop it")
-
-
-def _multirun_asked() -> bool:
-    """Whether the command line (``sys.argv``) asks for a multirun (``-m``)."""
-    from hydra._internal.utils import get_args_parser
-
-    try:
-        args, _ = get_args_parser().parse_known_args(sys.argv[1:])
-    except SystemExit:  # pragma: no cover - Hydra's own parser refused the arguments
-        return False
-    return bool(args.multirun)
-
-
-def precheck(overrides: Sequence[str], *, multirun: bool | None = None) -> None:
-    """Compose and convert every configuration the command line will run; raise on the
-    first bad one (with the error as Hydra's composition or our validation gives it).
-    A design study's file, factors and overrides are checked too.
-
-    ``multirun`` (default: whether ``sys.argv`` has ``-m``) says whether a sweep
-    (``key=a,b``) is allowed. When every check passes, a key given more than once is
-    reported in one warning line on stderr (Hydra uses its last value)."""
-    from .build import (
-        build_case,
-        check_group_choices,
-        compose_checked,
-        reference_overrides,
-    )
-
-    if multirun is None:
-        multirun = _multirun_asked() or any(
-            o.replace(" ", "") in ("hydra.mode=MULTIRUN", "hydra.mode=multirun")
-            for o in overrides)
-    for item in overrides:
-        check_override_syntax(item)
-    user = [o for o in overrides if not o.lstrip("+~").startswith(("hydra.", "hydra/"))]
-    for item in user:
-        if item.startswith("~"):
-            raise ValueError(f"{item[1:].partition('=')[0]}: a configuration key cannot be "
-                             f"deleted ({item}): every parameter needs a value; set it "
-                             "with key=VALUE instead")
-        if "=" not in item:
-            raise ValueError(f"override {item!r} has no value: write key=value "
-                             "(e.g. tool.speed_bpm=2600)")
-    plain, sweeps = split_sweeps(user)
-    if sweeps and not multirun:
-        check_group_choices(plain)
-        key, values = sweeps[0]
-        raise ValueError(_not_a_sweep(key, values, compose_checked(plain)))
-    variants = [plain] + [[*plain, f"{key}={value}"] for key, values in sweeps for value in values]
-    for variant in variants:
-        check_group_choices(variant)
-        cfg = compose_checked(variant)
-        check_study_keys(str(cfg.study.kind), variant)
-        build_case(cfg, reference_cfg=compose_checked(reference_overrides(variant)))
-        if cfg.study.kind in STUDY_FILE_KINDS:
-            from .studies import prepare_study
-
-            prepare_study(cfg, variant)
-    warning = duplicate_keys_warning(overrides)
-    if warning:
-        from .main import _check_output_directory
-
-        # the run directory's check comes after this one in main: do it first, so that a
-        # refused command still ends in one line, not a warning and an error
-        _check_output_directory(list(overrides), multirun)
-        print(f"hammerstudy: warning: {warning}", file=sys.stderr)

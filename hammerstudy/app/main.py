@@ -126,12 +126,12 @@ from ..metrics.exposure import exposure_verdict  # noqa: E402
 from ..report.chapter4 import nominal_thesis_values  # noqa: E402
 from ..sim.run import SimulationError, set_cache_dir, simulate_case  # noqa: E402
 from ..study.execute import StudyInterrupted  # noqa: E402
-from ..study.session import cannot_write  # noqa: E402
 from ..study.settings import STUDY_FILE_KINDS  # noqa: E402
 from ..study.store import RunStore, record_failure, record_from_result  # noqa: E402
 from .build import CACHE_DIR, build_case, compose_checked, reference_overrides  # noqa: E402
 from .compose import CONF_MODULE, add_config_dir  # noqa: E402
-from .errors import one_line, precheck  # noqa: E402
+from .errors import one_line  # noqa: E402
+from .precheck import check_output_directory, precheck  # noqa: E402
 from .schema import register_schemas  # noqa: E402
 
 log = logging.getLogger("hammerstudy")
@@ -296,20 +296,6 @@ def _single(cfg: DictConfig, overrides: list[str], hydra_cfg) -> float:
     return float(result.metrics["handle_acc_hw_rms_m_s2"])
 
 
-def _check_output_directory(overrides: list[str], multirun: bool) -> None:
-    """The run (or sweep) directory must be writable before Hydra starts: one line
-    naming the key otherwise (an existing empty directory is all it leaves)."""
-    key = "hydra.sweep.dir" if multirun else "hydra.run.dir"
-    given = [o.partition("=")[2] for o in overrides if o.partition("=")[0] == key]
-    directory = Path(given[-1]) if given else Path("outputs")
-    reason = cannot_write(directory)
-    if reason:
-        where = f"{key} = {str(directory)!r}" if given else \
-            f"the working directory {str(Path.cwd())!r}"
-        raise ValueError(f"{where}: cannot write the run directory there ({reason}); run "
-                         f"from a writable directory or set {key}=...")
-
-
 class Terminated(KeyboardInterrupt):
     """SIGTERM, handled like Ctrl-C: finished rows stored, workers stopped."""
 
@@ -382,7 +368,7 @@ def _run() -> None:
     if not (args.help or args.hydra_help or args.cfg or args.info or args.shell_completion):
         try:
             precheck(overrides)
-            _check_output_directory(overrides, bool(args.multirun))
+            check_output_directory(overrides, bool(args.multirun))
         except Exception as error:  # noqa: BLE001 - every bad input ends in one line
             if _DEBUG:
                 raise

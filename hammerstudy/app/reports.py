@@ -244,10 +244,11 @@ _NOT_REPORT_KEYS = {"hydra": "a report is not a Hydra job: choose its directory 
 
 def check_overrides(overrides: list[str], command: str) -> None:
     """Every override of a report, checked before any run the way the main app checks
-    its command line (:func:`hammerstudy.app.errors.precheck`: composed and converted
+    its command line (:func:`hammerstudy.app.precheck.precheck`: composed and converted
     into the model's dataclasses): one-line ValueErrors naming the key and what is
     allowed."""
-    from .errors import one_line, precheck, split_sweeps
+    from .errors import one_line, split_sweeps
+    from .precheck import precheck
 
     for item in overrides:
         key = item.lstrip("+~").partition("=")[0]

@@ -3,10 +3,11 @@ cores: a ``dask.distributed`` cluster (``backend="dask"``) and submitit job arra
 (``backend="submitit"``, SLURM or local processes), and the check that every worker
 runs the same hammerstudy as the client (:func:`package_identity`).
 
-Both run the runner's own batch function with the same thread limits as loky, and
-send every batch's records back to the client, which alone writes the store
-(``docs/cluster.md``). :mod:`hammerstudy.study.runner` holds what every executor
-shares (failure records, the batch function, the guarantees in its docstring).
+Both run the batch function every executor shares (:mod:`hammerstudy.study.batches`:
+failure records, the batch function, the thread limits) with the same thread limits as
+loky, and send every batch's records back to the client, which alone writes the store
+(``docs/cluster.md``); :mod:`hammerstudy.study.runner` chooses the executor, and its
+docstring states the guarantees.
 """
 
 from __future__ import annotations
@@ -19,12 +20,12 @@ from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from .runner import (
-    _THREAD_VARS,
+from .batches import (
+    THREAD_VARS,
     Evaluate,
     ExecutorLost,
     WorkerMismatch,
-    _evaluate_batch,
+    evaluate_batch,
     failure_record,
 )
 
@@ -110,7 +111,7 @@ def _checked_batch(expected: Mapping[str, str], evaluate: Evaluate,
         except (ImportError, ValueError):
             pass
         return {"mismatch": mine}
-    return _evaluate_batch(evaluate, batch)
+    return evaluate_batch(evaluate, batch)
 
 
 def _accept_checked(result: Any, expected: Mapping[str, str], who: str) -> list[dict]:
@@ -144,7 +145,7 @@ def _import_distributed():
 
 
 @contextlib.contextmanager
-def _dask_client(address: str | None, n_workers: int) -> Iterator[tuple[Any, int]]:
+def dask_client(address: str | None, n_workers: int) -> Iterator[tuple[Any, int]]:
     """A ``dask.distributed`` client and the number of batches to keep in flight per
     round: the scheduler at ``address``, or a loopback ``LocalCluster`` of ``n_workers``
     single-threaded worker processes (closed on exit)."""
@@ -168,7 +169,7 @@ def _dask_client(address: str | None, n_workers: int) -> Iterator[tuple[Any, int
 
     # The nannies put ``pre-spawn-environ`` into os.environ before spawning a worker
     # (so numpy sees it at import), which leaks it into this process: restore it after.
-    thread_env = {var: "1" for var in _THREAD_VARS}
+    thread_env = {var: "1" for var in THREAD_VARS}
     pre_spawn = {**dask.config.get("distributed.nanny.pre-spawn-environ", {}), **thread_env}
     saved = {var: os.environ.get(var) for var in pre_spawn}
     cluster = client = None
@@ -254,7 +255,7 @@ def _scheduler_lost(client: Any) -> ExecutorLost:
 COUNT_THREADS_S = 2.0
 
 
-def _dask_stream(
+def dask_stream(
     client: Any, evaluate: Evaluate, batches: Iterator[list], n_workers: int
 ) -> Iterator[list[dict[str, Any]]]:
     """Stream batches through a dask cluster as they complete, at most two per worker
@@ -387,7 +388,7 @@ def _submitit_executor(options: SubmititOptions, n_workers: int, name: str) -> A
     cluster = None if options.cluster == "auto" else options.cluster
     executor = submitit.AutoExecutor(folder=os.path.join(options.folder, "%j"),
                                      cluster=cluster)
-    setup = [f"export {var}=1" for var in _THREAD_VARS]  # before numpy is imported
+    setup = [f"export {var}=1" for var in THREAD_VARS]  # before numpy is imported
     params: dict[str, Any] = dict(name=name, timeout_min=int(options.timeout_min),
                                   nodes=1, tasks_per_node=1, cpus_per_task=1,
                                   slurm_array_parallelism=max(1, n_workers),
@@ -398,7 +399,7 @@ def _submitit_executor(options: SubmititOptions, n_workers: int, name: str) -> A
     return executor
 
 
-def _submitit_stream(
+def submitit_stream(
     evaluate: Evaluate, batches: list[list], options: SubmititOptions, n_workers: int,
     name: str,
 ) -> Iterator[list[dict[str, Any]]]:

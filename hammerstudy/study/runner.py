@@ -62,7 +62,9 @@ Guarantees
   (in this process) through a pipe of their own (``distributed``'s
   ``AsyncProcess``).
 
-The dask and submitit executors are in :mod:`hammerstudy.study.cluster_executors`.
+The dask and submitit executors are in :mod:`hammerstudy.study.cluster_executors`; what
+every executor shares (the batch function, failure records, the thread limits) in
+:mod:`hammerstudy.study.batches`.
 
 A progress bar with rate and ETA goes to stderr: tqdm when it is importable (it is not
 a dependency), otherwise a small throttled status line.
@@ -77,86 +79,33 @@ import signal
 import sys
 import threading
 import time
-import traceback
 import warnings
 from collections.abc import Callable, Iterator, Mapping, Sequence
-from typing import TYPE_CHECKING, Any, TextIO
+from typing import Any, TextIO
 
-if TYPE_CHECKING:  # the cluster executors import this module: no import cycle at run time
-    from .cluster_executors import SubmititOptions
+from .batches import (
+    STATUS_FAILED,
+    STATUS_OK,
+    THREAD_VARS,
+    Evaluate,
+    ExecutorLost,
+    WorkerMismatch,
+    evaluate_batch,
+    failure_record,
+)
+from .cluster_executors import SubmititOptions, dask_client, dask_stream, submitit_stream
 
 __all__ = ["run_design", "failure_record", "WorkerMismatch", "ExecutorLost", "BACKENDS",
-           "STATUS_OK", "STATUS_FAILED"]
+           "STATUS_OK", "STATUS_FAILED", "Evaluate"]
 
 BACKENDS = ("loky", "dask", "submitit", "threading", "sequential")
-STATUS_OK = "ok"
-STATUS_FAILED = "failed"
-
-Evaluate = Callable[[int, dict[str, Any]], Mapping[str, Any]]
+#: The thread-pool variables pinned to 1 in every worker (the name the tests know).
+_THREAD_VARS = THREAD_VARS
 
 
 # --------------------------------------------------------------------------------------
 # worker side
 # --------------------------------------------------------------------------------------
-def failure_record(sample_index: int, exc: BaseException | str, kind: str | None = None) -> dict:
-    """The record of a row whose evaluation failed."""
-    if isinstance(exc, BaseException):
-        message = str(exc) or repr(exc)
-        tb = traceback.extract_tb(exc.__traceback__)
-        if tb:
-            last = tb[-1]
-            message = f"{message} (at {last.filename.rsplit('/', 1)[-1]}:{last.lineno})"
-        kind = kind or type(exc).__name__
-    else:
-        message = str(exc)
-    return {
-        "sample_index": int(sample_index),
-        "status": STATUS_FAILED,
-        "error": message,
-        "kind": kind or "Error",
-    }
-
-
-def _evaluate_one(evaluate: Evaluate, index: int, row: dict[str, Any]) -> dict[str, Any]:
-    try:
-        out = evaluate(index, dict(row))
-        if not isinstance(out, Mapping):
-            raise TypeError(f"evaluate returned {type(out).__name__}, expected a dict")
-    except Exception as exc:  # noqa: BLE001 - every failure becomes a record
-        return failure_record(index, exc)
-    record: dict[str, Any] = {
-        "sample_index": int(index),
-        "status": STATUS_OK,
-        "error": None,
-        "kind": None,
-    }
-    record.update(out)  # evaluate may report its own status/error/kind
-    record["sample_index"] = int(index)
-    return record
-
-
-def _evaluate_batch(
-    evaluate: Evaluate, batch: Sequence[tuple[int, dict[str, Any]]]
-) -> list[dict[str, Any]]:
-    """Worker task: evaluate a batch of ``(sample_index, row)`` pairs."""
-    return [_evaluate_one(evaluate, i, row) for i, row in batch]
-
-
-class WorkerMismatch(ValueError):
-    """A worker (dask) or job (submitit) that runs another hammerstudy than this process,
-    or none: one line naming it and what differs, raised before any of its rows is
-    stored."""
-
-
-class ExecutorLost(RuntimeError):
-    """The cluster the rows ran on is gone (the dask scheduler stopped answering).
-    ``what`` says what happened, ``resume`` how to go on; rows stored before it stay."""
-
-    def __init__(self, what: str, resume: str) -> None:
-        super().__init__(f"{what}; {resume}")
-        self.what, self.resume = what, resume
-
-
 #: How often a loky worker checks that the process that started it is alive [s].
 WATCH_S = 0.5
 
@@ -414,24 +363,20 @@ def run_design(
     try:
         if backend == "sequential":
             for batch in _batches(rows, indices, batch_size):
-                accept(_evaluate_batch(evaluate, batch))
+                accept(evaluate_batch(evaluate, batch))
         elif backend == "dask":
-            from .cluster_executors import _dask_client, _dask_stream
-
             n_local = min(effective_n_jobs(n_jobs), math.ceil(n / batch_size))
-            with _dask_client(dask_address, max(1, n_local)) as (client, n_workers):
+            with dask_client(dask_address, max(1, n_local)) as (client, n_workers):
                 if auto_batch and dask_address is not None:
                     batch_size = _auto_batch_size(n, n_workers)
-                stream = _dask_stream(
+                stream = dask_stream(
                     client, evaluate, _batches(rows, indices, batch_size), n_workers
                 )
                 with contextlib.closing(stream):
                     for batch in stream:
                         accept(batch)
         elif backend == "submitit":
-            from .cluster_executors import _submitit_stream
-
-            stream = _submitit_stream(evaluate, list(_batches(rows, indices, batch_size)),
+            stream = submitit_stream(evaluate, list(_batches(rows, indices, batch_size)),
                                       submitit, effective_n_jobs(n_jobs), desc)
             with contextlib.closing(stream):
                 for batch in stream:
@@ -493,18 +438,6 @@ def _loky_with_crash_isolation(evaluate, rows, indices, records, accept, n_jobs,
         remaining = [i for i in remaining if i not in records]
 
 
-#: Thread-pool variables pinned to 1 in workers (the list joblib's loky backend uses).
-_THREAD_VARS = (
-    "OMP_NUM_THREADS",
-    "OPENBLAS_NUM_THREADS",
-    "MKL_NUM_THREADS",
-    "BLIS_NUM_THREADS",
-    "VECLIB_MAXIMUM_THREADS",
-    "NUMBA_NUM_THREADS",
-    "NUMEXPR_NUM_THREADS",
-)
-
-
 def _threading_stream(
     evaluate: Evaluate, batches: Iterator[list], n_jobs: int
 ) -> Iterator[list[dict[str, Any]]]:
@@ -515,7 +448,7 @@ def _threading_stream(
     parallel = Parallel(
         n_jobs=n_jobs, backend="threading", return_as="generator_unordered", batch_size=1
     )
-    yield from parallel(delayed(_evaluate_batch)(evaluate, b) for b in batches)
+    yield from parallel(delayed(evaluate_batch)(evaluate, b) for b in batches)
 
 
 def _loky_stream(
@@ -536,7 +469,7 @@ def _loky_stream(
     # Parallel(backend="loky"); loky's plain get_reusable_executor must not be mixed in.
     from joblib.executor import get_memmapping_executor
 
-    env = {var: "1" for var in _THREAD_VARS}
+    env = {var: "1" for var in THREAD_VARS}
     # equal arguments on every call from this process's main thread, so the pool is
     # reused; from another thread (whose end would fire a PDEATHSIG) only the poll
     watch = (os.getpid(), threading.current_thread() is threading.main_thread())
@@ -545,7 +478,7 @@ def _loky_stream(
     pending: set = set()
     try:
         for batch in batches:
-            pending.add(executor.submit(_evaluate_batch, evaluate, batch))
+            pending.add(executor.submit(evaluate_batch, evaluate, batch))
             if len(pending) >= 2 * n_workers:
                 done, pending = wait(pending, return_when=FIRST_COMPLETED)
                 for fut in done:
