@@ -389,28 +389,31 @@ def test_suggested_n_by_hand(n, half_width, expected):
 def test_design_sizes_and_rows_by_hand():
     """The runs of each design kind (README's table: a Sobol' study of the nine design
     parameters at N = 1024 is 1024 x (9 + 2) runs, Morris 16 x (9 + 1)), and the rows
-    each kind samples."""
+    each kind samples: its plan's count and its run's design agree."""
     from types import SimpleNamespace
 
-    from hammerstudy.study.execute import check_size, sample_design
+    from hammerstudy.kinds import kind_of
 
     def settings(kind, **values):
-        base = dict(levels=3, n=1024, second_order=False, trajectories=16, seed=0)
+        base = dict(levels=3, n=1024, second_order=False, trajectories=16, seed=0,
+                    estimator="jansen")
         return SimpleNamespace(kind=kind, **{**base, **values})
 
-    assert check_size(settings("grid"), 2) == 9
-    assert check_size(settings("grid", levels=5), 3) == 125
-    assert check_size(settings("sobol"), 9) == 11_264
-    assert check_size(settings("sobol", second_order=True), 9) == 1024 * 20
-    assert check_size(settings("morris"), 9) == 160
+    def size(chosen, n_factors):
+        return kind_of(chosen.kind).size(chosen, n_factors)[0]
+
+    assert size(settings("grid"), 2) == 9
+    assert size(settings("grid", levels=5), 3) == 125
+    assert size(settings("sobol"), 9) == 11_264
+    assert size(settings("sobol", second_order=True), 9) == 1024 * 20
+    assert size(settings("morris"), 9) == 160
     factors = ISHIGAMI_FACTORS[:2]
     for kind, expected in (("grid", 9), ("sobol", 16 * 4), ("morris", 16 * 3)):
         chosen = settings(kind, n=16, levels=3 if kind == "grid" else 4)
-        problem, samples, rows = sample_design(chosen, factors)
-        assert len(rows) == expected == check_size(chosen, 2), kind
+        problem, samples, rows = kind_of(kind).sample(chosen, factors)
+        assert len(rows) == expected == size(chosen, 2), kind
         assert (problem is None) == (kind == "grid") and (samples is None) == (kind == "grid")
-    with pytest.raises(ValueError, match="not a design study"):
-        sample_design(settings("optimize"), factors)
+    assert not hasattr(kind_of("optimize"), "sample")  # a search samples no design
 
 
 def test_failure_summary_counts_the_failed_rows_by_kind():

@@ -48,6 +48,7 @@ RUNTIME = {
     "hammerstudy.study.uncertainty": ("hydra", "omegaconf"),
     "hammerstudy.study.surrogate": ("hydra", "omegaconf"),
     "hammerstudy.report.uncertainty": ("hydra", "omegaconf"),
+    "hammerstudy.kinds": ("hydra", "omegaconf"),
     "hammerstudy": ("hydra", "omegaconf", "pandas", "numba", "scipy"),
 }
 

@@ -342,8 +342,8 @@ def test_rows_are_bit_identical_whatever_the_worker_count(tiny_runs):
 def test_rows_run_the_drawn_values_and_options(tiny_runs):
     """Each stored row holds the sample's values and option, and its A(8) is its a_hw
     at its own daily hours (ISO 5349-1 Eq. 2, computed here)."""
-    from hammerstudy.app.uncertainty import uncertainty_plan  # noqa: F401 - importable
     from hammerstudy.study.distributions import sample_uncertain as sample
+    from hammerstudy.study.uncertainty import uncertainty_plan  # noqa: F401 - importable
 
     tmp, rows, _ = tiny_runs
     from hammerstudy import default_case

@@ -262,7 +262,7 @@ def test_ishigami_indices_through_the_store_and_the_sobol_report(tmp_path):
     analysed by the function that writes a Sobol study's report: its
     ``sobol_indices.csv`` holds the analytic indices. Rows reaching the analysis out
     of sample order would swap x1 and x3."""
-    from hammerstudy.report.design import write_design_report
+    from hammerstudy.kinds import kind_of
     from hammerstudy.study.design import Factor, sobol_design
     from hammerstudy.study.execute import DesignRun
     from hammerstudy.study.session import StudySession
@@ -288,7 +288,7 @@ def test_ishigami_indices_through_the_store_and_the_sobol_report(tmp_path):
                            overrides=(), factors={})
     run = DesignRun("ishigami", session.root, session.store, settings, study_file, factors,
                     rows, problem, samples, frame)
-    write_design_report(run)
+    kind_of("sobol").report(run)
     table = pd.read_csv(session.root / "sobol_indices.csv")
     table = table[table["metric"] == METRIC].set_index("factor")
     assert sorted(table.index) == ["x1", "x2", "x3"]

@@ -44,6 +44,9 @@ __all__ = [
     "GRIP_KINDS",
     "reference_overrides",
     "CACHE_DIR",
+    "APP_JOBS",
+    "CHOICE_GROUPS",
+    "check_study_kind",
 ]
 
 #: Where a continuation's settled nominal cycle is cached: under the working directory.
@@ -51,6 +54,10 @@ CACHE_DIR = Path("outputs") / ".cache"
 
 #: The config groups whose option a user chooses (``hav=iso10068_4dof``).
 CHOICE_GROUPS = ("tool", "hav", "glove", "workpiece", "solver", "study")
+
+#: What ``study=`` runs in the app itself (one simulation; the thesis's tables); every
+#: other option is a study kind (:mod:`hammerstudy.kinds`).
+APP_JOBS = ("single", "chapter4")
 
 
 def _build(prefix: str, cls: type, schema_object: Any):
@@ -102,9 +109,29 @@ def _check_top_level(cfg: DictConfig) -> None:
                          f"{', '.join(sorted(allowed))}")
 
 
+def check_study_kind(kind: str) -> None:
+    """A one-line ValueError unless ``kind`` is a job of the app or a study kind (a
+    single run does not import the kinds)."""
+    if kind in APP_JOBS:
+        return
+    from ..kinds import kind_names
+
+    names = kind_names()
+    if kind not in names:
+        allowed = (APP_JOBS[0], *names, *APP_JOBS[1:])
+        raise ValueError(f"study.kind = {kind!r} is not allowed: must be one of "
+                         f"{', '.join(map(repr, allowed))}")
+
+
+def _study_settings(study_object: Any) -> StudySettings:
+    settings = _build("study", StudySettings, study_object)
+    check_study_kind(settings.kind)
+    return settings
+
+
 def build_study_settings(cfg: DictConfig) -> StudySettings:
     """The validated ``study.*`` settings of a composed configuration."""
-    return _build("study", StudySettings, OmegaConf.to_object(cfg.study))
+    return _study_settings(OmegaConf.to_object(cfg.study))
 
 
 def build_case(
@@ -122,7 +149,7 @@ def build_case(
     _check_top_level(cfg)
     obj = OmegaConf.to_object(cfg)
     check_run_options(obj)
-    _build("study", StudySettings, obj.study)
+    _study_settings(obj.study)
     case = Case(
         tool=_build("tool", ToolParameters, obj.tool),
         workpiece=_build("workpiece", WorkpieceParameters, obj.workpiece),

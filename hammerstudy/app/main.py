@@ -9,9 +9,9 @@ groups) and runs what ``study`` asks for:
   ``rerun=save`` the time series as ``run.rrd`` (``rerun=spawn`` opens the viewer).
   In a multirun (``-m``) every job adds its row to the sweep directory's store and
   the sweep is collected into ``results.parquet`` when it ends (also when jobs failed).
-* ``study=grid|sobol|morris|optimize|calibrate``: a design, a search or a fit from a
-  study file (``study.design=...``), run inside this one job
-  (:mod:`hammerstudy.app.studies`).
+* ``study=grid|sobol|morris|optimize|calibrate|uncertainty``: a study of a study file
+  (``study.design=...``), run inside this one job by its kind
+  (:mod:`hammerstudy.app.studies`, :mod:`hammerstudy.kinds`).
 * ``study=chapter4``: the thesis's Tables 4.3-4.14 beside ours.
 
 Ctrl-C and SIGTERM end the command with one line, "interrupted (...) ... run the same
@@ -126,9 +126,14 @@ from ..metrics.exposure import exposure_verdict  # noqa: E402
 from ..report.chapter4 import nominal_thesis_values  # noqa: E402
 from ..sim.run import SimulationError, set_cache_dir, simulate_case  # noqa: E402
 from ..study.execute import StudyInterrupted  # noqa: E402
-from ..study.settings import STUDY_FILE_KINDS  # noqa: E402
 from ..study.store import RunStore, record_failure, record_from_result  # noqa: E402
-from .build import CACHE_DIR, build_case, compose_checked, reference_overrides  # noqa: E402
+from .build import (  # noqa: E402
+    APP_JOBS,
+    CACHE_DIR,
+    build_case,
+    compose_checked,
+    reference_overrides,
+)
 from .compose import CONF_MODULE, add_config_dir  # noqa: E402
 from .errors import one_line  # noqa: E402
 from .precheck import check_output_directory, precheck  # noqa: E402
@@ -193,7 +198,7 @@ def _main(cfg: DictConfig) -> float:
     overrides = list(hydra_cfg.overrides.task)
     kind = cfg.study.kind
     try:
-        if kind in STUDY_FILE_KINDS:
+        if kind not in APP_JOBS:  # a study kind (hammerstudy.kinds)
             from .studies import run_study
 
             root = run_study(cfg, overrides, _group_choices())

@@ -15,8 +15,8 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from ..study.session import cannot_write
-from ..study.settings import STUDY_FILE_KINDS
 from .build import (
+    APP_JOBS,
     CHOICE_GROUPS,
     build_case,
     check_group_choices,
@@ -26,7 +26,7 @@ from .build import (
 )
 from .errors import check_override_syntax, duplicate_keys_warning, split_sweeps
 
-__all__ = ["precheck", "check_study_keys", "check_output_directory", "STUDY_KEYS_READ"]
+__all__ = ["precheck", "check_study_keys", "check_output_directory", "APP_JOB_KEYS"]
 
 
 def _not_a_sweep(key: str, values: list[str], cfg) -> str:
@@ -54,34 +54,31 @@ def _not_a_sweep(key: str, values: list[str], cfg) -> str:
 
 
 # ------------------------------------------------------------------ study keys
-_COMMON = ("kind", "design", "name", "n_jobs", "store_dir", "progress", "executor",
-           "dask_address", "submitit_folder", "submitit_cluster", "slurm_partition",
-           "timeout_min", "rows_per_job")
-#: The study keys each kind reads; any other ``study.<key>=...`` on the command line
-#: would be ignored (and would change a design study's id), so it is refused.
-STUDY_KEYS_READ = {
-    "single": (),
-    "chapter4": ("n_jobs",),
-    "grid": (*_COMMON, "levels"),
-    "sobol": (*_COMMON, "n", "second_order", "seed", "num_resamples", "conf_level",
-              "impute"),
-    "morris": (*_COMMON, "levels", "trajectories", "seed", "num_resamples", "conf_level",
-               "impute"),
-    "optimize": (*_COMMON, "trials", "optuna_storage"),
-    "calibrate": (*_COMMON, "trials"),
-    "uncertainty": (*_COMMON, "n", "seed", "num_resamples", "conf_level"),
-}
+#: The study keys the app's own jobs read: a single run none, the thesis comparison its
+#: worker count. Each study kind declares its own (:attr:`hammerstudy.kinds.base.
+#: StudyKind.keys`).
+APP_JOB_KEYS = {"single": (), "chapter4": ("n_jobs",)}
 
 
 def check_study_keys(kind: str, overrides: list[str]) -> None:
     """Refuse ``study.<key>=...`` overrides that ``kind`` would ignore, so that
     ``python -m hammerstudy study.n=128`` (``study=`` forgotten) is not one silent run,
     and ``study=grid study.trajectories=8`` not a grid with another id."""
-    if kind not in STUDY_KEYS_READ:
+    keys = [o.lstrip("+~").split("=", 1)[0] for o in overrides]
+    if not any(k.startswith("study.") for k in keys):
         return
-    used = STUDY_KEYS_READ[kind]
-    for override in overrides:
-        key = override.lstrip("+~").split("=", 1)[0]
+    if kind in APP_JOB_KEYS:
+        used: tuple[str, ...] = APP_JOB_KEYS[kind]
+        study_kinds = ()
+    else:
+        from ..kinds import registered
+
+        study_kinds = registered()
+        known = {k.name: k for k in study_kinds}
+        if kind not in known:
+            return  # not a kind: building the settings says so
+        used = known[kind].reads()
+    for key in keys:
         name = key[len("study."):]
         if not key.startswith("study.") or name in used:
             continue
@@ -92,9 +89,8 @@ def check_study_keys(kind: str, overrides: list[str]) -> None:
         if kind == "chapter4":
             raise ValueError(f"{key} has no effect with study=chapter4 (it reads study.n_jobs "
                              "only); drop it")
-        own = [f"study.{k}" for k in used if k not in _COMMON]
-        readers = [k for k, keys in STUDY_KEYS_READ.items()
-                   if name in keys and k not in ("single", "chapter4")]
+        own = [f"study.{k}" for k in known[kind].keys]
+        readers = [k.name for k in study_kinds if name in k.reads()]
         read_by = (f"{key} is read by study={'|'.join(readers)}" if readers
                    else f"no study reads {key}")
         raise ValueError(f"{key} has no effect with study={kind}, which reads "
@@ -147,7 +143,7 @@ def precheck(overrides: Sequence[str], *, multirun: bool | None = None) -> None:
         cfg = compose_checked(variant)
         check_study_keys(str(cfg.study.kind), variant)
         build_case(cfg, reference_cfg=compose_checked(reference_overrides(variant)))
-        if cfg.study.kind in STUDY_FILE_KINDS:
+        if cfg.study.kind not in APP_JOBS:
             from .studies import prepare_study  # a study's imports: only when one is asked
 
             prepare_study(cfg, variant)

@@ -1,5 +1,6 @@
 """Analyse a design study that has run and write its report (``report.md`` beside the
-store): the grid report, the Morris screening or the Sobol' indices.
+store): the grid report, the Morris screening or the Sobol' indices, one function each
+(the kinds :mod:`hammerstudy.kinds.grid`, ``.morris`` and ``.sobol`` name theirs).
 
 Every report gets the design's rows, so it has the regime map (which runs reached the
 working cycle, and which factors decide that), the exposure verdicts, and for Sobol'
@@ -11,19 +12,22 @@ Morris only when every row has a finite value, as the estimators need).
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from ..sim.catalogue import known_metrics
 from ..study.execute import DesignRun, failure_summary
-from ..study.sensitivity import FailedRowsError, analyze_morris, analyze_sobol, convergence
+from ..study.sensitivity import FailedRowsError, analyze_morris
+from ..study.sobol_estimators import DEFAULT_ESTIMATOR, ESTIMATORS, SobolEstimator
 from .common import REGIME_NAMES, check_metrics, column_label
 from .grid import write_grid_report
 from .morris import write_morris_report
 from .sobol import write_sobol_report
 
-__all__ = ["write_design_report", "EXTRA_OUTPUTS"]
+__all__ = ["write_grid_design_report", "write_morris_design_report",
+           "write_sobol_design_report", "EXTRA_OUTPUTS"]
 
 #: The metric a design analyses when its study file names none.
 DEFAULT_OUTPUT = "handle_acc_hw_rms_m_s2"
@@ -31,18 +35,18 @@ DEFAULT_OUTPUT = "handle_acc_hw_rms_m_s2"
 EXTRA_OUTPUTS = ("blow_energy_j", "impact_power_w")
 
 
-def _weak_regime_lines(frame, kind: str) -> list[str]:
+#: What a report does with the rows that ran but did not reach the working cycle.
+_WEAK_KEPT_PLOTTED = ("They are plotted, marked by regime: the tool ran, but not in its "
+                      "working cycle.")
+_WEAK_KEPT_ANALYSED = ("They are kept in the analysis: the indices describe the tool as it "
+                       "behaves from the chosen initial state, regime changes included (see "
+                       "{see}).")
+
+
+def _weak_regime_lines(frame, kept: str) -> list[str]:
     weak = frame.loc[frame["status"] == "weak-regime", "regime"].value_counts().to_dict()
     if not weak:
         return []
-    if kind == "grid":
-        kept = ("They are plotted, marked by regime: the tool ran, but not in its working "
-                "cycle.")
-    else:
-        see = "the regime map and the conditional indices" if kind == "sobol" else (
-            "the regime map")
-        kept = ("They are kept in the analysis: the indices describe the tool as it behaves "
-                f"from the chosen initial state, regime changes included (see {see}).")
     return [
         f"**{sum(weak.values())} of {len(frame)} runs did not reach a settled working "
         "cycle** (" + ", ".join(f"{REGIME_NAMES.get(k, k)}: {v}" for k, v in weak.items())
@@ -80,13 +84,26 @@ def _convergence_ns(n: int) -> list[int]:
     return [2**k for k in range(3, int(math.log2(n)) + 1)]
 
 
-def write_design_report(run: DesignRun) -> Path:
-    """Analyse ``run`` and write its report; returns the path of ``report.md``.
+@dataclass(frozen=True)
+class _Inputs:
+    """What every design report starts from: the metrics to analyse (the study file's,
+    then the extra outputs the rows have), the lines on failed and weak-regime rows,
+    the number of failed rows, their summary and ``study.impute``."""
 
-    A Sobol or Morris analysis with failed rows refuses (a one-line ``ValueError`` that
-    says how to go on) unless ``study.impute`` says how to fill them.
-    """
-    study, frame, root = run.settings, run.frame, run.root
+    outputs: list[str]
+    extra: list[str]
+    failed: int
+    summary: str
+    impute: str | None
+
+
+def _inputs(run: DesignRun, *, need_finite: bool, weak_kept: str) -> _Inputs:
+    """The :class:`_Inputs` of ``run``; a one-line ValueError when every row failed or
+    an output is not a metric of the rows. ``need_finite``: an extra output is analysed
+    only where every row has a finite value (the Sobol and Morris estimators need it,
+    unless ``study.impute`` fills the failed rows); ``weak_kept`` says what the report
+    does with the weak-regime rows."""
+    study, frame = run.settings, run.frame
     summary = failure_summary(frame)
     outputs = list(run.study_file.outputs) or [DEFAULT_OUTPUT]
     available = [c for c in frame.columns if c in known_metrics()]
@@ -98,45 +115,75 @@ def write_design_report(run: DesignRun) -> Path:
     check_metrics(outputs, available)
     failed = int((frame["status"] == "failed").sum())
     extra = [f"**Failed runs:** {summary}."] if summary else []
-    extra += _weak_regime_lines(frame, study.kind)
+    extra += _weak_regime_lines(frame, weak_kept)
     impute = None if study.impute == "none" else study.impute
-    added, notes = _extra_outputs(frame, outputs, need_finite=(
-        study.kind != "grid" and impute is None))
+    added, notes = _extra_outputs(frame, outputs, need_finite=need_finite and impute is None)
     extra += notes
-    outputs = [*outputs, *added]
-    if study.kind == "grid":
-        return write_grid_report(root, frame, factors=[f"cfg.{f.name}" for f in run.factors],
-                                 metrics=outputs, variant=None,
-                                 title=f"Grid study {run.study_id}", study_id=run.study_id,
-                                 extra_lines=extra, description=run.study_file.description)
-    values = {m: frame[m].to_numpy(dtype=float) if m in frame else np.full(len(frame), np.nan)
-              for m in outputs}
-    if study.kind == "morris":
-        try:
-            results = analyze_morris(run.problem, run.samples, values, seed=study.seed,
-                                     impute=impute, num_resamples=study.num_resamples,
-                                     conf_level=study.conf_level)
-        except ValueError as error:
-            raise ValueError(
-                f"Morris analysis of {run.study_id} refused: {_reason(error)} "
-                f"({summary}); run the study again to retry the failed rows, or set "
-                "study.impute=mean|median"
-            ) from error
-        return write_morris_report(
-            root, results, title=f"Morris screening {run.study_id}", study_id=run.study_id,
-            trajectories=study.trajectories, levels=study.levels, seed=study.seed,
-            n_runs=len(frame), n_failed=failed, factors=run.factors, extra_lines=extra,
-            frame=frame, description=run.study_file.description,
-        )
+    return _Inputs([*outputs, *added], extra, failed, summary, impute)
+
+
+def _values(run: DesignRun, outputs: list[str]) -> dict[str, np.ndarray]:
+    frame = run.frame
+    return {m: frame[m].to_numpy(dtype=float) if m in frame else np.full(len(frame), np.nan)
+            for m in outputs}
+
+
+def write_grid_design_report(run: DesignRun) -> Path:
+    """The report of a grid study that has run (``report.md`` beside the store)."""
+    inputs = _inputs(run, need_finite=False, weak_kept=_WEAK_KEPT_PLOTTED)
+    return write_grid_report(run.root, run.frame, factors=[f"cfg.{f.name}" for f in run.factors],
+                             metrics=inputs.outputs, variant=None,
+                             title=f"Grid study {run.study_id}", study_id=run.study_id,
+                             extra_lines=inputs.extra, description=run.study_file.description)
+
+
+def write_morris_design_report(run: DesignRun) -> Path:
+    """Analyse a Morris study that has run and write its report. With failed rows it
+    refuses (a one-line ``ValueError`` that says how to go on) unless ``study.impute``
+    says how to fill them."""
+    study = run.settings
+    inputs = _inputs(run, need_finite=True,
+                     weak_kept=_WEAK_KEPT_ANALYSED.format(see="the regime map"))
     try:
-        results = analyze_sobol(run.problem, values, calc_second_order=study.second_order,
-                                num_resamples=study.num_resamples,
-                                conf_level=study.conf_level, seed=study.seed, impute=impute)
+        results = analyze_morris(run.problem, run.samples, _values(run, inputs.outputs),
+                                 seed=study.seed, impute=inputs.impute,
+                                 num_resamples=study.num_resamples,
+                                 conf_level=study.conf_level)
+    except ValueError as error:
+        raise ValueError(
+            f"Morris analysis of {run.study_id} refused: {_reason(error)} "
+            f"({inputs.summary}); run the study again to retry the failed rows, or set "
+            "study.impute=mean|median"
+        ) from error
+    return write_morris_report(
+        run.root, results, title=f"Morris screening {run.study_id}", study_id=run.study_id,
+        trajectories=study.trajectories, levels=study.levels, seed=study.seed,
+        n_runs=len(run.frame), n_failed=inputs.failed, factors=run.factors,
+        extra_lines=inputs.extra, frame=run.frame, description=run.study_file.description,
+    )
+
+
+def write_sobol_design_report(run: DesignRun, estimator: SobolEstimator | None = None
+                              ) -> Path:
+    """Analyse a Sobol study that has run with ``estimator`` (the default: Jansen's) and
+    write its report (indices with their confidence intervals, their convergence over
+    N). With failed rows it refuses (a one-line ``ValueError`` that says how to go on)
+    unless ``study.impute`` says how to fill them."""
+    estimator = estimator or ESTIMATORS[DEFAULT_ESTIMATOR]
+    study = run.settings
+    inputs = _inputs(run, need_finite=True, weak_kept=_WEAK_KEPT_ANALYSED.format(
+        see="the regime map and the conditional indices"))
+    values = _values(run, inputs.outputs)
+    try:
+        results = estimator.analyze(run.problem, values, second_order=study.second_order,
+                                    num_resamples=study.num_resamples,
+                                    conf_level=study.conf_level, seed=study.seed,
+                                    impute=inputs.impute)
     except ValueError as error:
         raise ValueError(
             f"Sobol analysis of {run.study_id} refused: {_reason(error)} "
-            f"({summary}); run the study again to retry the failed rows (resume keeps "
-            "the others), or set study.impute=mean|median; the rows are in "
+            f"({inputs.summary}); run the study again to retry the failed rows (resume "
+            "keeps the others), or set study.impute=mean|median; the rows are in "
             f"{run.store.results_path}"
         ) from error
     curves = {}
@@ -144,13 +191,13 @@ def write_design_report(run: DesignRun) -> Path:
     if ns:
         for metric, y in values.items():
             if np.isfinite(y).all():
-                curves[metric] = convergence(run.problem, y, ns, seed=study.seed,
-                                             calc_second_order=study.second_order)
+                curves[metric] = estimator.convergence(run.problem, y, ns, seed=study.seed,
+                                                       second_order=study.second_order)
     return write_sobol_report(
-        root, results, convergence=curves,
+        run.root, results, convergence=curves,
         title=f"Sobol' indices: {run.study_file.description}", study_id=run.study_id,
-        n_base=study.n, seed=study.seed, n_failed=failed, factors=run.factors,
-        extra_lines=extra, frame=frame, description=run.study_file.description,
+        n_base=study.n, seed=study.seed, n_failed=inputs.failed, factors=run.factors,
+        extra_lines=inputs.extra, frame=run.frame, description=run.study_file.description,
     )
 
 

@@ -38,14 +38,15 @@ import pandas as pd
 
 from ..sim.case import Case
 from ..sim.catalogue import known_metrics
+from .configuration import Configuration
 from .design import Factor, row_overrides
 from .search_spec import SearchSpec
 from .session import StudySession, evaluate_row
 from .settings import StudySettings
 from .study_file import StudyFile, typed_row
 
-__all__ = ["Target", "read_targets", "Calibration", "calibrate", "check_fit", "scaled",
-           "TARGET_COLUMNS", "score"]
+__all__ = ["Target", "read_targets", "target_cases", "Calibration", "calibrate", "check_fit",
+           "scaled", "TARGET_COLUMNS", "score"]
 
 log = logging.getLogger("hammerstudy")
 
@@ -122,6 +123,33 @@ def read_targets(text: str, where: str) -> list[Target]:
             raise ValueError(f"{where}: reference {t.reference!r} of case {t.case!r} is not a "
                              "case of the file")
     return targets
+
+
+_TARGET_CASES: dict[tuple, tuple] = {}
+
+
+def target_cases(study_file: StudyFile, base: Sequence[str], configuration: Configuration
+                 ) -> tuple[list[Target], dict[str, Case]]:
+    """The calibration targets of ``study_file`` and a composed :class:`Case` per target
+    case (the base overrides, then the case's own), checked before any run; composed
+    once per process (the check and the run ask for the same)."""
+    where, text = study_file.target_text()
+    key = (study_file.text, text, tuple(base), tuple(configuration.extra_dirs))
+    if key in _TARGET_CASES:
+        return _TARGET_CASES[key]
+    targets = read_targets(text, where)
+    cases = {}
+    for target in targets:
+        if target.case in cases:
+            continue
+        try:
+            composed = configuration.case([*base, *target.overrides],
+                                          labels={"overrides": " ".join(target.overrides)})
+        except ValueError as error:
+            raise ValueError(f"{where}: case {target.case!r}: {error}") from None
+        cases[target.case] = composed
+    _TARGET_CASES[key] = (targets, cases)
+    return targets, cases
 
 
 def scaled(factor: Factor, value: float) -> float:

@@ -1,4 +1,4 @@
-"""Run a design study: sample its rows, run them on the workers, stream them to the store.
+"""Run a design study: its rows on the workers, streamed to the store.
 
 A design row is not a configuration composition: each worker receives the composed
 base :class:`~hammerstudy.sim.case.Case` once per batch and applies its rows with
@@ -21,15 +21,7 @@ import pandas as pd
 
 from .._version import __version__
 from ..sim.case import Case
-from .design import (
-    Factor,
-    check_design_size,
-    grid_design,
-    morris_design,
-    row_overrides,
-    sobol_block_size,
-    sobol_design,
-)
+from .design import Factor, row_overrides
 from .session import (
     FAULTS_ENV,
     StudyInterrupted,
@@ -44,8 +36,7 @@ from .study_file import StudyFile, typed_row
 
 __all__ = [
     "DesignRun",
-    "sample_design",
-    "check_size",
+    "Design",
     "study_id_of",
     "run_design_study",
     "evaluate_row",
@@ -58,6 +49,11 @@ __all__ = [
 #: Study settings that decide which runs a design holds; the others (workers, executor,
 #: progress, store, bootstrap) say how it is run or analysed and leave its id alone.
 DESIGN_FIELDS = ("kind", "design", "n", "second_order", "levels", "trajectories", "seed")
+
+
+#: A sampled design: ``(problem, samples, rows)``: the SALib problem and the
+#: sampling-space matrix (None for a grid) and the rows, ``{dotted key: value}`` each.
+Design = tuple[dict | None, np.ndarray | None, list[dict[str, float]]]
 
 
 @dataclass
@@ -74,37 +70,6 @@ class DesignRun:
     problem: dict | None
     samples: np.ndarray | None
     frame: pd.DataFrame = field(default_factory=pd.DataFrame)
-
-
-def check_size(settings: StudySettings, n_factors: int) -> int:
-    """The number of runs the design of ``settings`` will have over ``n_factors``
-    factors; a one-line ValueError naming the setting when it is too many."""
-    if settings.kind == "grid":
-        rows = settings.levels**n_factors
-        what = (f"study.levels = {settings.levels} with {n_factors} factors "
-                f"({settings.levels}^{n_factors})")
-    elif settings.kind == "sobol":
-        rows = settings.n * sobol_block_size(n_factors, settings.second_order)
-        what = f"study.n = {settings.n} with {n_factors} factors"
-    else:
-        rows = settings.trajectories * (n_factors + 1)
-        what = f"study.trajectories = {settings.trajectories} with {n_factors} factors"
-    check_design_size(rows, what)
-    return rows
-
-
-def sample_design(settings: StudySettings, factors: Sequence[Factor]):
-    """``(problem, samples, rows)`` of the design ``settings.kind`` (``problem`` and
-    ``samples`` are None for a grid)."""
-    if settings.kind == "grid":
-        return None, None, grid_design(factors, settings.levels)
-    if settings.kind == "sobol":
-        return sobol_design(factors, settings.n, settings.seed,
-                            calc_second_order=settings.second_order)
-    if settings.kind == "morris":
-        return morris_design(factors, settings.trajectories, settings.levels,
-                             seed=settings.seed)
-    raise ValueError(f"study.kind = {settings.kind!r} is not a design study")
 
 
 def study_id_of(settings: StudySettings, study_file: StudyFile, case: Case,
@@ -136,6 +101,7 @@ def run_design_study(
     settings: StudySettings,
     study_file: StudyFile,
     factors: list[Factor],
+    design: Design,
     *,
     base_overrides: Sequence[str],
     group_choices: dict[str, str],
@@ -143,8 +109,9 @@ def run_design_study(
     force: bool,
     config_yaml: str | None = None,
 ) -> DesignRun:
-    """Sample the design, run the rows not stored yet and collect the store."""
-    problem, samples, rows = sample_design(settings, factors)
+    """Run the rows of ``design`` (sampled by its kind: :mod:`hammerstudy.kinds`) not
+    stored yet and collect the store."""
+    problem, samples, rows = design
     study_id = study_id_of(settings, study_file, case, base_overrides)
     session = StudySession.open(settings, study_id, group_choices=group_choices,
                                 config_yaml=config_yaml)

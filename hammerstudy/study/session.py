@@ -53,6 +53,7 @@ from .study_file import typed_row
 __all__ = [
     "StudySession",
     "cannot_write",
+    "check_writable",
     "StudyInterrupted",
     "StoreWriteFailed",
     "ClusterLost",
@@ -211,6 +212,14 @@ def cannot_write(directory: Path) -> str | None:
     except OSError as error:
         return error.strerror or str(error)
     return None
+
+
+def check_writable(directory: str | Path, key: str) -> None:
+    """One line naming ``key`` (``study.store_dir``) when ``directory`` cannot be
+    created or written."""
+    reason = cannot_write(Path(directory))
+    if reason:
+        raise ValueError(f"{key} = {str(directory)!r}: cannot write there ({reason})")
 
 
 def check_store_directory(root: Path) -> None:

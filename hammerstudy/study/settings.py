@@ -1,8 +1,9 @@
-"""What a job runs (config group ``study``): one simulation, a design or the thesis.
+"""What a job runs (config group ``study``): one simulation, a study or the thesis.
 
 Every field is declared once here, with its range; the values shared by every option
 are in ``hammerstudy/conf/study/_common.yaml`` and the Hydra schema is generated from
-this class.
+this class. Which keys each kind of study reads is declared by the kind
+(:mod:`hammerstudy.kinds`).
 """
 
 from __future__ import annotations
@@ -12,18 +13,8 @@ from dataclasses import dataclass
 
 from ..models.validation import check_declared, declared
 
-__all__ = ["StudySettings", "STUDY_KINDS", "DESIGN_KINDS", "SEARCH_KINDS", "UNCERTAINTY_KIND",
-           "STUDY_FILE_KINDS"]
+__all__ = ["StudySettings", "EXECUTORS"]
 
-#: Kinds of study that run a design from a study file.
-DESIGN_KINDS = ("grid", "sobol", "morris")
-#: Kinds of study that search: a design optimisation and a calibration.
-SEARCH_KINDS = ("optimize", "calibrate")
-#: The kind of study that propagates distributions (``hammerstudy.study.uncertainty``).
-UNCERTAINTY_KIND = "uncertainty"
-#: Kinds of study that run from a study file.
-STUDY_FILE_KINDS = (*DESIGN_KINDS, *SEARCH_KINDS, UNCERTAINTY_KIND)
-STUDY_KINDS = ("single", *STUDY_FILE_KINDS, "chapter4")
 #: Where a study's rows run (``hammerstudy.study.runner``; docs/cluster.md).
 EXECUTORS = ("loky", "dask", "submitit")
 
@@ -32,7 +23,8 @@ EXECUTORS = ("loky", "dask", "submitit")
 class StudySettings:
     """The ``study.*`` keys."""
 
-    kind: str = declared("what the job runs", choices=STUDY_KINDS)
+    #: the app checks it: ``single``, ``chapter4`` or a study kind (:mod:`hammerstudy.kinds`)
+    kind: str = declared("what the job runs")
     design: str = declared("study file: a name in the package's studies (or "
                            "--config-dir) or a path to a .yaml file")
     name: str = declared("study id; empty: <kind>-<design>-<hash of the study>")
@@ -72,6 +64,9 @@ class StudySettings:
     rows_per_job: int = declared("study.executor=submitit: rows per job (0: the rows "
                                  "divided over study.n_jobs jobs)", low=0, high=10**6,
                                  default=0)
+    estimator: str = declared("how study=sobol estimates its indices (one of "
+                              "hammerstudy.study.sobol_estimators.ESTIMATORS)",
+                              default="jansen")
 
     def __post_init__(self) -> None:
         check_declared(self, "study")

@@ -14,16 +14,18 @@ A study file is plain YAML, found by name in the package's ``hammerstudy/studies
 Everything is checked before a row runs: unknown fields, duplicated keys (also a key
 set twice in ``overrides``), factors that are not numeric parameters of the case, bounds
 outside a parameter's declared range, unknown metrics, malformed overrides, fields the
-chosen kind of study would ignore (:data:`FIELDS_READ`), an integer parameter's values
-that would be rounded (:func:`check_integer_factors`). Each problem is one
-``ValueError`` line naming the file and the entry.
+chosen kind of study would ignore (each kind declares the fields it reads:
+:mod:`hammerstudy.kinds`), an integer parameter's values that would be rounded
+(:func:`check_integer_factors`). Each problem is one ``ValueError`` line naming the
+file and the entry. A kind with a field of its own gives its parser
+(:func:`load_study_file`'s ``parsers``); the parsed value is in :attr:`StudyFile.own`.
 """
 
 from __future__ import annotations
 
 import math
 import re
-from collections.abc import Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -50,31 +52,17 @@ __all__ = [
     "design_factors",
     "typed_row",
     "check_fields_read",
+    "check_model_overrides",
+    "check_factors_not_fixed",
     "check_integer_factors",
     "check_integer_values",
     "STUDY_FILE_FIELDS",
-    "FIELDS_READ",
 ]
 
-#: The fields a study file may have.
+#: The fields this parser reads (a kind's own fields come with their parsers).
 STUDY_FILE_FIELDS = ("description", "outputs", "overrides", "factors", "objectives",
                      "constraints", "search", "targets", "fit_groups",
                      "change_weight")
-_DESIGN_FIELDS = ("description", "outputs", "overrides", "factors")
-#: The fields each kind of study reads: a study file with any other is refused for that
-#: kind rather than run with it ignored. (``outputs`` of a search are allowed: the
-#: shipped design_optimization.yaml names them.)
-FIELDS_READ = {
-    "grid": _DESIGN_FIELDS,
-    "sobol": _DESIGN_FIELDS,
-    "morris": _DESIGN_FIELDS,
-    "uncertainty": _DESIGN_FIELDS,
-    "optimize": (*_DESIGN_FIELDS, "objectives", "constraints", "search"),
-    "calibrate": ("description", "overrides", "factors", "search", "targets",
-                  "fit_groups", "change_weight"),
-}
-
-
 @dataclass(frozen=True)
 class StudyFile:
     """A parsed, checked study file (factors still as written: see :func:`design_factors`)."""
@@ -94,8 +82,10 @@ class StudyFile:
     #: ``study=calibrate``: weight of each target's change from its reference case in
     #: the fit, next to its value (0: values only).
     change_weight: float = 0.0
-    #: the fields the file gives (of :data:`STUDY_FILE_FIELDS`)
+    #: the fields the file gives (of :data:`STUDY_FILE_FIELDS` and the kinds' own)
     given: tuple[str, ...] = ()
+    #: the fields of a kind's own, as its parser read them (``load_study_file(parsers=)``)
+    own: Mapping[str, Any] = field(default_factory=dict)
 
     def target_text(self) -> tuple[str, str]:
         """(where, CSV text) of the targets file, relative to the study file."""
@@ -213,8 +203,14 @@ def _yaml_error(where: str, error: yaml.YAMLError) -> str:
     return line
 
 
-def load_study_file(design: str, extra_dirs: Sequence[Path] = ()) -> StudyFile:
-    """Read and check the study file ``design`` (a name or a path)."""
+def load_study_file(design: str, extra_dirs: Sequence[Path] = (),
+                    parsers: Mapping[str, Callable[[Any, str], Any]] | None = None
+                    ) -> StudyFile:
+    """Read and check the study file ``design`` (a name or a path). ``parsers`` read the
+    fields this module does not know (``parse(value, "study file <path>")``, one
+    ValueError line for a bad value): a study kind's own fields."""
+    parsers = {k: v for k, v in (parsers or {}).items() if k not in STUDY_FILE_FIELDS}
+    allowed = (*STUDY_FILE_FIELDS, *parsers)
     path, text = _find(design, extra_dirs)
     where = f"study file {path}"
     try:
@@ -223,10 +219,10 @@ def load_study_file(design: str, extra_dirs: Sequence[Path] = ()) -> StudyFile:
         raise ValueError(_yaml_error(where, error)) from None
     if not isinstance(data, dict):
         raise ValueError(f"{where}: expected a mapping with factors and outputs")
-    unknown = sorted(set(data) - set(STUDY_FILE_FIELDS))
+    unknown = sorted(set(data) - set(allowed))
     if unknown:
         raise ValueError(f"{where}: unknown field(s) {unknown}; allowed: "
-                         f"{', '.join(STUDY_FILE_FIELDS)}")
+                         f"{', '.join(allowed)}")
     outputs = data.get("outputs") or []
     if not isinstance(outputs, list) or not all(isinstance(m, str) for m in outputs):
         raise ValueError(f"{where}: outputs must be a list of metric names")
@@ -259,26 +255,64 @@ def load_study_file(design: str, extra_dirs: Sequence[Path] = ()) -> StudyFile:
                      parse_constraints(data.get("constraints"), where),
                      parse_search(data.get("search"), where), targets,
                      tuple(str(g) for g in fit_groups), float(change_weight),
-                     tuple(f for f in STUDY_FILE_FIELDS if f in data))
+                     tuple(f for f in allowed if f in data),
+                     {k: parse(data[k], where) for k, parse in parsers.items() if k in data})
 
 
-def check_fields_read(study_file: StudyFile, kind: str) -> None:
+def check_fields_read(study_file: StudyFile, kind: str,
+                      fields_read: Mapping[str, Sequence[str]]) -> None:
     """Refuse a study file whose fields ``kind`` would ignore (``study=sobol`` on a file
-    with objectives and constraints), naming them and the kinds that read them."""
-    read = FIELDS_READ.get(kind)
+    with objectives and constraints), naming them and the kinds that read them;
+    ``fields_read`` gives the fields each kind reads."""
+    read = fields_read.get(kind)
     if read is None:
         return
     ignored = [f for f in study_file.given if f not in read]
     if not ignored:
         return
-    readers = sorted(k for k, fields in FIELDS_READ.items() if set(ignored) <= set(fields)) \
-        or sorted({k for f in ignored for k, fields in FIELDS_READ.items() if f in fields})
+    readers = sorted(k for k, fields in fields_read.items() if set(ignored) <= set(fields)) \
+        or sorted({k for f in ignored for k, fields in fields_read.items() if f in fields})
     raise ValueError(
         f"study file {study_file.path}: study={kind} would ignore its "
         f"{', '.join(ignored)}: {'they are' if len(ignored) > 1 else 'it is'} read by "
         f"study={'|'.join(readers)}; choose that study, or a study file without "
         f"{'them' if len(ignored) > 1 else 'it'} (study={kind} reads "
         f"{', '.join(read)})")
+
+
+def check_model_overrides(study_file: StudyFile, execution_prefixes: Sequence[str]) -> None:
+    """Refuse a study file's override of how the job runs (a key starting with one of
+    ``execution_prefixes``: ``study.``, ``hydra.``, ...): it would be ignored, as a
+    study file's overrides set the model of every row."""
+    for i, item in enumerate(study_file.overrides):
+        if item.lstrip("+~").startswith(tuple(execution_prefixes)):
+            raise ValueError(f"study file {study_file.path}: overrides[{i}] = {item!r} would "
+                             "be ignored: a study file's overrides set the model of every "
+                             "row (tool.*, hav.*, glove.*, workpiece.*, sim.*, exposure.*); "
+                             "give how the study runs on the command line")
+
+
+def check_factors_not_fixed(study_file: StudyFile, factors: Sequence[Factor],
+                            base: Sequence[str]) -> None:
+    """Refuse a value that the study file's ``overrides`` (or the command line, in
+    ``base``) fixes for a factor with absolute bounds that every row sets (a design's):
+    the override would be silently ignored. A relative range scales the value given."""
+    where = f"study file {study_file.path}"
+    for factor in factors:
+        body = study_file.factors.get(factor.name)
+        if isinstance(body, dict) and "relative" in body:
+            continue  # an override sets the value the range is relative to
+        span = f"[{factor.low:g}, {factor.high:g}]"
+        for item in base:
+            if item.partition("=")[0].strip().lstrip("+") != factor.name:
+                continue
+            if item in study_file.overrides:
+                raise ValueError(f"{where}: overrides sets {item}, but factors.{factor.name} "
+                                 f"varies it over {span} in every row: the override would "
+                                 "be ignored; drop one of them")
+            raise ValueError(f"{item} has no effect: {where} varies {factor.name} over "
+                             f"{span} in every row; drop it (a relative range, "
+                             f"{{relative: [low, high]}}, would scale the value you give)")
 
 
 def _numeric_parameter(case: Case, key: str, where: str) -> float:
@@ -341,22 +375,24 @@ def _integral_level_counts(low: int, high: int, limit: int = 64) -> list[int]:
     return [n for n in range(2, min(high - low + 1, limit) + 1) if (high - low) % (n - 1) == 0]
 
 
-def check_integer_factors(study_file: StudyFile, factors: Sequence[Factor], case: Case,
-                          kind: str, levels: int) -> None:
+def check_integer_factors(study_file: StudyFile, factors: Sequence[Factor], case: Case, *,
+                          continuous: str | None = None, levels: int | None = None,
+                          even_levels: bool = False) -> None:
     """Refuse an integer parameter's factor whose values would be rounded: bounds that are
-    not whole numbers; grid or Morris levels between integers (``[1, 8]`` in 3 levels:
-    1, 4.5, 8); a Sobol design or a calibration, which draw continuous values."""
+    not whole numbers; levels between integers (``[1, 8]`` in 3 levels: 1, 4.5, 8) of a
+    study that runs ``levels`` levels per factor (``even_levels``: Morris, whose level
+    counts are even); any integer factor of a study that draws continuous values
+    (``continuous`` says how: ``"a Sobol design samples"``)."""
     for factor in factors:
         if case.field_type(factor.name) is not int:
             continue
         place = f"study file {study_file.path}: factors.{factor.name}"
         check_integer_values(factor.name, [factor.low, factor.high], f"{place} bounds")
-        if kind in ("sobol", "calibrate"):
-            how = ("a Sobol design samples" if kind == "sobol" else "a calibration fits")
-            raise ValueError(f"{place}: {factor.name} is an integer parameter: {how} "
+        if continuous:
+            raise ValueError(f"{place}: {factor.name} is an integer parameter: {continuous} "
                              "continuous values, which would run rounded; vary it in "
                              "study=grid or study=optimize, or fix it in overrides")
-        if kind in ("grid", "morris"):
+        if levels is not None:
             values = [float(v) for v in factor.levels(levels)]
             try:
                 check_integer_values(factor.name, values, f"{place} in study.levels = "
@@ -364,7 +400,7 @@ def check_integer_factors(study_file: StudyFile, factors: Sequence[Factor], case
             except ValueError as error:
                 counts = _integral_level_counts(int(round(factor.low)),
                                                 int(round(factor.high)))
-                if kind == "morris":
+                if even_levels:
                     counts = [n for n in counts if n % 2 == 0]
                 hint = (f"; study.levels = {' or '.join(map(str, counts[:4]))} keeps every "
                         "level on an integer" if counts and factor.scale == "linear" else

@@ -8,8 +8,9 @@ runners, store and resume as every design (:class:`~hammerstudy.study.session.
 StudySession`); the analysis is in :mod:`hammerstudy.study.uncertainty_analysis`.
 
 A discrete factor of a config group (``hav``, ``glove``) chooses a composed case: the
-app composes one :class:`Variant` per combination of such options, and each row runs
-on its own variant's case, its stored overrides naming the options.
+configuration the app hands down composes one :class:`Variant` per combination of such
+options (:func:`uncertainty_plan`), and each row runs on its own variant's case, its
+stored overrides naming the options.
 """
 
 from __future__ import annotations
@@ -26,6 +27,7 @@ import numpy as np
 import pandas as pd
 
 from ..sim.case import Case
+from .configuration import Configuration
 from .design import row_overrides
 from .distributions import (
     TAIL_PROBABILITY,
@@ -42,6 +44,8 @@ from .study_file import StudyFile, check_integer_values, typed_row
 
 __all__ = [
     "Variant",
+    "UncertaintyPlan",
+    "uncertainty_plan",
     "UncertaintyRun",
     "uncertain_factors",
     "group_option_keys",
@@ -145,6 +149,68 @@ def variant_keys(factors: Sequence[UncertainFactor]) -> list[tuple]:
     """Every combination of the group factors' options, in the order of their files."""
     groups = [f.options for f in factors if f.is_group]
     return [tuple(c) for c in itertools.product(*groups)]
+
+
+#: The config groups that say how a row is run, not what it simulates: a factor may not
+#: draw their options.
+RUN_GROUPS = ("study", "solver")
+
+
+@dataclass(frozen=True)
+class UncertaintyPlan:
+    """What an uncertainty study's rows vary: its factors and the composed
+    :class:`Variant` of every combination of group options."""
+
+    factors: tuple[UncertainFactor, ...]
+    variants: Mapping[tuple, Variant]
+
+
+def uncertainty_plan(study_file: StudyFile, base: Sequence[str], case: Case,
+                     configuration: Configuration) -> UncertaintyPlan:
+    """Check the factors of ``study_file`` (distributions, declared ranges, option
+    names, what the command line also fixes) and compose every variant, before any row
+    runs; one ``ValueError`` line for the first problem."""
+    where = f"study file {study_file.path}"
+    option_groups = [g for g in configuration.groups if g not in RUN_GROUPS]
+    groups = [k for k in study_file.factors if k in option_groups]
+    for key in study_file.factors:
+        if key in configuration.groups and key not in option_groups:
+            raise ValueError(f"{where}: factors.{key}: the {key} group says how a row is run, "
+                             f"not what it simulates; choose it on the command line "
+                             f"(factors may draw the options of {', '.join(option_groups)})")
+    nominals = {g: configuration.chosen_option(g, base) for g in groups}
+    factors = uncertain_factors(study_file, case, group_nominals=nominals)
+    for factor in factors:
+        if factor.is_group:
+            known = configuration.options(factor.name)
+            unknown = [o for o in factor.options if o not in known]
+            if unknown:
+                raise ValueError(f"{where}: factors.{factor.name}.options: unknown "
+                                 f"{factor.name} option {unknown[0]!r}: available options "
+                                 f"are {', '.join(known)}")
+        fixed = [o for o in base if o.partition("=")[0].strip().lstrip("+") == factor.name]
+        body = study_file.factors[factor.name]
+        if fixed and not (isinstance(body, dict) and body.get("relative") is True):
+            source = ("its overrides set" if fixed[-1] in study_file.overrides
+                      else "the command line sets")
+            raise ValueError(f"{where}: {source} {fixed[-1]}, but factors."
+                             f"{factor.name} draws it in every row: the override would be "
+                             "ignored; drop one of them")
+    variants = {}
+    for key in variant_keys(factors):
+        chosen = [f"{g}={option}" for g, option in zip(groups, key, strict=True)]
+        overrides = [*base, *chosen]
+        try:
+            variant_case = configuration.case(overrides)
+        except ValueError as error:
+            raise ValueError(f"{where}: with {' '.join(chosen)}: {error}") from None
+        if any(f.name == "hav.grip_n" for f in factors):
+            no_grip = configuration.no_grip(variant_case)
+            if no_grip:
+                raise ValueError(f"{where}: factors.hav.grip_n: {no_grip}")
+        variants[key] = Variant(variant_case, tuple(overrides), dict(zip(groups, key,
+                                                                         strict=True)))
+    return UncertaintyPlan(factors, variants)
 
 
 def _variant_of(row: Mapping[str, Any], variants: Mapping[tuple, Variant],

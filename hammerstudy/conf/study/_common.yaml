@@ -7,6 +7,7 @@ design: ""             # a study file in studies/ (name or path), for grid/sobol
 name: ""               # the study id; empty: <kind>-<design>-<hash of the study>
 n: 1024                # Sobol base samples, a power of two
 second_order: false
+estimator: jansen      # study=sobol: how the indices are estimated (jansen: Saltelli rows, Jansen estimators)
 levels: 3              # grid levels per factor (Morris: levels of its grid)
 trajectories: 16       # Morris trajectories
 seed: 20141
