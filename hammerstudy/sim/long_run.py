@@ -118,6 +118,8 @@ def _truncation(revolutions: list[dict[str, float]], warm_up: int) -> tuple[int,
     """Where the stationary part of the per-revolution series begins, and whether it
     has been reached (every tested series stationary after its MSER truncation)."""
     drop, stationary = warm_up, True
+    if len(revolutions) <= warm_up:  # the W_h filter has not settled yet: nothing to judge
+        return warm_up, False
     for key in STATIONARITY_KEYS:
         series = np.array([r[key] for r in revolutions[warm_up:]])
         if np.ptp(series) == 0.0:  # a constant (one blow every revolution): no transient
