@@ -42,6 +42,7 @@ from ..study.study_file import (
     check_fields_read,
     check_integer_factors,
     check_model_overrides,
+    check_range_factors,
     design_factors,
     load_study_file,
 )
@@ -151,6 +152,9 @@ class StudyKind(ABC):
     fields: ClassVar[tuple[str, ...]] = DESIGN_FIELDS
     #: How to read the fields of :attr:`fields` that the study-file parser does not know.
     parsers: ClassVar[Mapping[str, FieldParser]] = {}
+    #: How its study file gives a factor: ``"range"`` (bounds to vary it over) or
+    #: ``"distribution"`` (what to draw it from, a config group's options included).
+    factor_form: ClassVar[str] = "range"
 
     @abstractmethod
     def plan(self, request: StudyRequest) -> Any:
@@ -220,6 +224,8 @@ def open_study(request: StudyRequest, kind: StudyKind,
         raise
     if rules is None:
         return StudyInputs(request, study_file, base, case)
+    check_range_factors(study_file, kind.name, request.configuration.groups,
+                        [k.name for k in registered() if k.factor_form == "distribution"])
     factors = design_factors(study_file, case)
     check_integer_factors(study_file, factors, case, continuous=rules.continuous,
                           levels=rules.levels, even_levels=rules.even_levels)

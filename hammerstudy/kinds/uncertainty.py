@@ -37,6 +37,7 @@ class Uncertainty(StudyKind):
     name = "uncertainty"
     summary = "tolerances and working conditions to P(A(8) > the EU values)"
     keys = ("n", "seed", "num_resamples", "conf_level")
+    factor_form = "distribution"
 
     def plan(self, request: StudyRequest) -> UncertaintyStudy:
         settings = request.settings

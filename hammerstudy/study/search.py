@@ -404,7 +404,10 @@ def run_search(
             frame = session.collect()
     except _storage_errors() as error:
         raise StorageLost(url, error, len(session.stored_indices()), trials, root) from None
-    return SearchRun(study_id, root, study_file, factors, url, frame, _nominal_trial(study))
+    nominal = _nominal_trial(study)
+    if nominal is not None and (frame.empty or nominal not in set(frame["sample_index"])):
+        nominal = None  # run by another store sharing the storage: not one of these rows
+    return SearchRun(study_id, root, study_file, factors, url, frame, nominal)
 
 
 def _store_owner(root: Path) -> str:

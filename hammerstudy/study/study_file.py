@@ -54,6 +54,7 @@ __all__ = [
     "check_fields_read",
     "check_model_overrides",
     "check_factors_not_fixed",
+    "check_range_factors",
     "check_integer_factors",
     "check_integer_values",
     "STUDY_FILE_FIELDS",
@@ -313,6 +314,30 @@ def check_factors_not_fixed(study_file: StudyFile, factors: Sequence[Factor],
             raise ValueError(f"{item} has no effect: {where} varies {factor.name} over "
                              f"{span} in every row; drop it (a relative range, "
                              f"{{relative: [low, high]}}, would scale the value you give)")
+
+
+def check_range_factors(study_file: StudyFile, kind: str, groups: Sequence[str],
+                        drawing_kinds: Sequence[str]) -> None:
+    """Refuse, for a ``kind`` that varies each factor over a range, a factor it cannot
+    read as one and name the kinds that do (``drawing_kinds``, which draw factors from
+    distributions): a config group (its options are drawn only there) or a
+    distribution (an uncertainty study file)."""
+    where = f"study file {study_file.path}"
+    drawn = f"study={'|'.join(drawing_kinds) or 'uncertainty'}"
+    ranges = ("[low, high], {relative: [low, high]} or {low: L, high: H, scale: log}")
+    for key, body in study_file.factors.items():
+        if key in groups:
+            raise ValueError(
+                f"{where}: factors.{key}: {key} is a config group, whose options are drawn "
+                f"only in {drawn} ({{distribution: discrete, options: {{NAME: p, ...}}}}); "
+                f"study={kind} varies numeric parameters: to compare {key} options, run "
+                f"the study once per option ({key}=NAME on the command line)")
+        if isinstance(body, dict) and "distribution" in body:
+            raise ValueError(
+                f"{where}: factors.{key} is a distribution ({{distribution: "
+                f"{body['distribution']}, ...}}): this is an uncertainty study file, to "
+                f"run with {drawn}; study={kind} varies each factor over a range: "
+                f"{ranges}")
 
 
 def _numeric_parameter(case: Case, key: str, where: str) -> float:
