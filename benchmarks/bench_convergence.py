@@ -4,7 +4,7 @@
     python benchmarks/bench_convergence.py --points 2 --studies design_sensitivity   # a quick look
     python benchmarks/bench_convergence.py --rungs 1e-5,1e-7,1e-10 --mean-tolerance 0.05
 
-1. Every shipped study file with factors (``hammerstudy/studies/*.yaml``; ``--studies``
+1. Every shipped study file with factors (``studies/*.yaml``; ``--studies``
    picks some) is loaded with :func:`~hammerstudy.study.study_file.load_study_file`, its
    ``overrides`` composed into a case (``hs.default_case``, as ``prepare_study`` does)
    and its factors made absolute with :func:`~hammerstudy.study.study_file.

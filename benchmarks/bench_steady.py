@@ -4,7 +4,7 @@
     python benchmarks/bench_steady.py --points 16 --sobol-n 0   # quick look, no Sobol study
 
 1. A seeded random sample (``--points``, ``--seed``) of the factors of
-   ``hammerstudy/studies/design_sensitivity.yaml`` (``hammerstudy.study.robustness.
+   ``studies/design_sensitivity.yaml`` (``hammerstudy.study.robustness.
    random_rows``), applied to ``hs.default_case()`` with ``case.with_values(typed_row(
    case, row))`` and run on ``--jobs`` loky workers with ``hammerstudy.study.runner.
    run_design``, once with the default ``sim.steady=orbit`` and once with

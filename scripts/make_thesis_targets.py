@@ -1,6 +1,6 @@
-"""Write ``hammerstudy/studies/thesis_targets.csv``: Wang (2014) Tables 4.3-4.14 as
+"""Write ``studies/thesis_targets.csv``: Wang (2014) Tables 4.3-4.14 as
 calibration targets (``docs/studies.md``, "Calibration"), and
-``hammerstudy/studies/lab_targets.csv``: the laboratory measurements (Tables 4.3-4.5,
+``studies/lab_targets.csv``: the laboratory measurements (Tables 4.3-4.5,
 mean of trials 2 and 3, 1830 bpm, 78 N push) with the thesis's nominal tool values.
 
 One row per thesis value of the tables a calibration uses: its group (the table, or

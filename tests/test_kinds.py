@@ -101,7 +101,7 @@ def test_the_declaration(kind: StudyKind):
     """An option of its name in ``conf/study`` (Hydra's ``study=<name>``), keys that
     are ``study.*`` keys and not the common ones again, fields a study file may
     have, and the three steps."""
-    option = ROOT / "hammerstudy" / "conf" / "study" / f"{kind.name}.yaml"
+    option = ROOT / "conf" / "study" / f"{kind.name}.yaml"
     assert option.is_file(), f"no option {option} for study={kind.name}"
     assert yaml.safe_load(option.read_text())["kind"] == kind.name
     declared = {f.name for f in dataclasses.fields(StudySettings)}
@@ -116,7 +116,7 @@ def test_every_study_option_is_a_kind_or_a_job_of_the_app():
     from hammerstudy.app.build import APP_JOBS
 
     options = {p.stem: yaml.safe_load(p.read_text()).get("kind")
-               for p in (ROOT / "hammerstudy" / "conf" / "study").glob("[!_]*.yaml")}
+               for p in (ROOT / "conf" / "study").glob("[!_]*.yaml")}
     assert all(kind in (*KINDS, *APP_JOBS) for kind in options.values()), options
     assert set(KINDS) <= set(options.values())
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 import re
+from importlib import resources
 from itertools import product
 from pathlib import Path
 
@@ -12,7 +13,6 @@ import numpy as np
 import pandas as pd
 import pytest
 
-import hammerstudy
 from hammerstudy.metrics.exposure import ExposureSettings, exposure_metrics, exposure_verdict
 from hammerstudy.models.validation import quantities
 from hammerstudy.report.common import (
@@ -47,7 +47,7 @@ from hammerstudy.study.sensitivity import (
     suggest_n,
 )
 
-CONF = Path(hammerstudy.__file__).parent / "conf"
+CONF = Path(str(resources.files("hammerstudy.conf")))  # conf/ (the package, installed)
 #: Design factors with declarations, standing in for Ishigami's x1, x2, x3.
 KEYS = ("tool.speed_bpm", "tool.mass_body_kg", "workpiece.plastic_damping_ns_per_m")
 

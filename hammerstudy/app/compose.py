@@ -1,6 +1,7 @@
 """Compose the Hydra configuration outside a Hydra app (``hs.simulate``, tests).
 
-The configuration ships inside the package (``hammerstudy/conf``, on Hydra's search
+The configuration is ``conf/`` at the top of the checkout, shipped as the package
+``hammerstudy.conf`` (``pyproject.toml`` maps the one onto the other; on Hydra's search
 path as ``pkg://hammerstudy.conf``). A user's own options (``hav/my_hand.yaml``, ...)
 are added from further directories: ``--config-dir DIR`` on the command line, or
 :func:`add_config_dir` in Python. The app layer (:mod:`hammerstudy.app`) is the only

@@ -1,6 +1,6 @@
 """The Hydra entry point: ``python -m hammerstudy [overrides]``.
 
-Composes ``hammerstudy/conf/config.yaml`` (tool, hand-arm, glove, workpiece, solver and study
+Composes ``conf/config.yaml`` (tool, hand-arm, glove, workpiece, solver and study
 groups) and runs what ``study`` asks for:
 
 * ``study=single`` (default): one simulation; prints its metrics (beside the thesis's

@@ -71,7 +71,7 @@ def _simulate_case(overrides: tuple[str, ...]) -> dict:
 def chapter4_spec() -> Chapter4Spec:
     """``studies/chapter4.yaml``: the Chapter-4 cases as configuration changes."""
     text = resources.files("hammerstudy.studies").joinpath("chapter4.yaml").read_text()
-    return Chapter4Spec.from_mapping(yaml.safe_load(text), "hammerstudy/studies/chapter4.yaml")
+    return Chapter4Spec.from_mapping(yaml.safe_load(text), "studies/chapter4.yaml")
 
 
 #: The overrides a Chapter-4 comparison accepts: how it is solved, and the seal leak.

@@ -1,6 +1,6 @@
 """Structured-config schemas for Hydra, generated from the parameter declarations.
 
-The values live in ``hammerstudy/conf`` (one YAML per option, each value with its
+The values live in ``conf/`` (one YAML per option, each value with its
 source); the types, units and ranges live in the parameter dataclasses of the lower
 layers (:class:`~hammerstudy.models.hammer.ToolParameters`, the hand-arm and glove
 parameters, :class:`~hammerstudy.sim.settings.SimulationSettings`, ...), each field

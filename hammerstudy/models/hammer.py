@@ -1,8 +1,8 @@
 """The electro-pneumatic chipping hammer (BOSCH 11313 EVS) of Wang (2014), Chapter 3.
 
 Pure physics: frozen parameter dataclasses, each field declared once with its unit,
-range and source (the values come from ``hammerstudy/conf/tool`` and
-``hammerstudy/conf/workpiece``; nothing here holds a default number), and the static
+range and source (the values come from ``conf/tool`` and
+``conf/workpiece``; nothing here holds a default number), and the static
 equilibrium the simulation starts from. The compiled kernel
 (:mod:`hammerstudy.kernel`) packs these declarations into its flat arrays.
 
@@ -51,7 +51,7 @@ class ToolParameters:
     """Chipping-hammer parameters, Wang (2014) Appendix and Table 3.4.
 
     Every field is declared once, with its unit, range, thesis symbol and source and
-    the kernel entry it fills; the values are in ``hammerstudy/conf/tool/*.yaml``.
+    the kernel entry it fills; the values are in ``conf/tool/*.yaml``.
     Lengths [m], masses [kg], forces [N], stiffnesses [N/m], dampings [N s/m],
     pressures [Pa]. See ``docs/model.md`` for the equations each enters.
     """

@@ -1,7 +1,7 @@
 """Integration and steady-state settings of one run (config group ``solver``, keys ``sim.*``).
 
 Every field is declared once here, with its unit and range; the values are in
-``hammerstudy/conf/solver/*.yaml`` and the Hydra schema is generated from this class.
+``conf/solver/*.yaml`` and the Hydra schema is generated from this class.
 """
 
 from __future__ import annotations

@@ -18,6 +18,7 @@ import time
 import warnings
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 from .batches import (
@@ -38,6 +39,27 @@ _IDENTITY: dict[str, str] | None = None
 _SHIPPED = (".py", ".yaml", ".csv")
 
 
+def _shipped_files() -> dict[str, Path]:
+    """The package's code and data files by their path inside the installed package
+    (``conf/...`` and ``studies/...`` too, which a checkout keeps at its top and a wheel
+    inside the package: the same names either way)."""
+    from importlib import resources
+
+    package = Path(__file__).resolve().parents[1]
+    roots = {"": package}
+    for sub in ("conf", "studies"):
+        where = Path(str(resources.files(f"hammerstudy.{sub}"))).resolve()
+        if not where.is_relative_to(package):
+            roots[f"{sub}/"] = where
+    files = {}
+    for prefix, root in roots.items():
+        for path in root.rglob("*"):
+            if "__pycache__" in path.parts or path.suffix not in _SHIPPED or not path.is_file():
+                continue  # caches, an editor's temporary files
+            files[prefix + path.relative_to(root).as_posix()] = path
+    return files
+
+
 def package_identity() -> dict[str, str]:
     """What this process runs: ``version`` (``hammerstudy._version.__version__``, read
     now), ``git_revision`` (``"unknown"`` outside a checkout), ``source`` (a digest of
@@ -51,17 +73,13 @@ def package_identity() -> dict[str, str]:
     if _IDENTITY is None:
         import hashlib
         import socket
-        from pathlib import Path
 
         from .. import _version
         from . import store
 
-        package = Path(__file__).resolve().parents[1]
         digest = hashlib.sha256()
-        for path in sorted(package.rglob("*")):
-            if "__pycache__" in path.parts or path.suffix not in _SHIPPED or not path.is_file():
-                continue  # caches, an editor's temporary files
-            digest.update(str(path.relative_to(package)).encode() + b"\0")
+        for name, path in sorted(_shipped_files().items()):
+            digest.update(name.encode() + b"\0")
             digest.update(path.read_bytes())
         _IDENTITY = {"version": str(_version.__version__),
                      "git_revision": store._git_state()[0],

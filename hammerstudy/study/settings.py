@@ -1,7 +1,7 @@
 """What a job runs (config group ``study``): one simulation, a study or the thesis.
 
 Every field is declared once here, with its range; the values shared by every option
-are in ``hammerstudy/conf/study/_common.yaml`` and the Hydra schema is generated from
+are in ``conf/study/_common.yaml`` and the Hydra schema is generated from
 this class. Which keys each kind of study reads is declared by the kind
 (:mod:`hammerstudy.kinds`).
 """

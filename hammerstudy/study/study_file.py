@@ -1,7 +1,8 @@
 """Study files: the factors, outputs and fixed overrides of a design (``docs/studies.md``).
 
-A study file is plain YAML, found by name in the package's ``hammerstudy/studies``
-(or a ``studies/`` folder of an extra configuration directory) or given as a path::
+A study file is plain YAML, found by name among the shipped ones (``studies/`` at the
+top of the checkout, the package ``hammerstudy.studies`` once installed), in a
+``studies/`` folder of an extra configuration directory, or given as a path::
 
     description: ...
     outputs: [handle_acc_hw_rms_m_s2, ...]     # metrics to analyse
@@ -99,8 +100,8 @@ class StudyFile:
             if candidate.is_file():
                 return str(candidate), candidate.read_text()
         packaged = _package_studies().joinpath(self.targets)
-        if self.path.startswith("hammerstudy/studies/") and packaged.is_file():
-            return f"hammerstudy/studies/{self.targets}", packaged.read_text()
+        if self.path.startswith(f"{SHIPPED_STUDIES}/") and packaged.is_file():
+            return f"{SHIPPED_STUDIES}/{self.targets}", packaged.read_text()
         raise ValueError(f"study file {self.path}: targets = {self.targets!r}: no such file")
 
 
@@ -130,6 +131,11 @@ def _construct_mapping(loader: _UniqueKeyLoader, node: yaml.MappingNode, deep: b
 
 _UniqueKeyLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG,
                                  _construct_mapping)
+
+
+#: How a shipped study file is named in messages and reports: ``studies/<name>.yaml``,
+#: its place in the checkout (installed, the package ``hammerstudy.studies``).
+SHIPPED_STUDIES = "studies"
 
 
 def _package_studies():
@@ -166,7 +172,7 @@ def _find(design: str, extra_dirs: Sequence[Path]) -> tuple[str, str]:
             return str(path), path.read_text()
     packaged = _package_studies().joinpath(f"{design}.yaml")
     if packaged.is_file():
-        return f"hammerstudy/studies/{design}.yaml", packaged.read_text()
+        return f"{SHIPPED_STUDIES}/{design}.yaml", packaged.read_text()
     raise ValueError(f"study.design = {design!r}: no study file of that name (available: "
                      f"{available}); give a path to use your own")
 
