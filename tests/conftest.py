@@ -14,6 +14,21 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 
+#: The test files that take longest, first (pytest-xdist hands the two test processes a
+#: file at a time in this order: long files first leave short ones to fill the end,
+#: rather than one long file running alone at the end). Only the order changes.
+LONGEST_FILES_FIRST = (
+    "test_resilience.py", "test_search.py", "test_steady_state.py", "test_cluster.py",
+    "test_postgres.py", "test_executors.py", "test_bad_input.py", "test_runs.py",
+    "test_uncertainty.py", "test_store_faults.py", "test_wheel.py", "test_app.py",
+    "test_kinds.py", "test_thesis_tables.py", "test_wrong_answers.py", "test_lyapunov.py",
+)
+
+
+def pytest_collection_modifyitems(session, config, items) -> None:
+    rank = {name: i for i, name in enumerate(LONGEST_FILES_FIRST)}
+    items.sort(key=lambda item: rank.get(item.path.name, len(rank)))  # stable: in-file order
+
 #: A small design study: two factors around the nominal tool, fixed 0.5 s windows.
 SHORT_DESIGN = (
     "description: two factors, short runs\n"

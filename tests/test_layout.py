@@ -64,6 +64,16 @@ def test_this_checkout_reads_its_own_conf_and_studies():
     assert Path(str(resources.files("hammerstudy.studies"))).resolve() == ROOT / "studies"
 
 
+def _setuptools_builds_it() -> bool:
+    """Whether this environment's setuptools meets pyproject's build requirement (then
+    pip builds without an isolated environment of its own, seconds faster)."""
+    try:
+        import setuptools
+    except ImportError:
+        return False
+    return int(setuptools.__version__.split(".")[0]) >= 77
+
+
 def _run(cmd, cwd, env, timeout=600) -> subprocess.CompletedProcess:
     done = subprocess.run(cmd, cwd=cwd, env=env, capture_output=True, text=True,
                           timeout=timeout)
@@ -83,9 +93,11 @@ def test_an_editable_install_sees_an_edit_to_conf_at_once(tmp_path):
     env_dir = tmp_path / "venv"
     subprocess.run([sys.executable, "-m", "venv", "--without-pip", str(env_dir)], check=True)
     env = {k: v for k, v in os.environ.items() if k not in ("PYTHONPATH", "VIRTUAL_ENV")}
-    # --ignore-installed: else pip uninstalls this environment's hammerstudy first
+    # --ignore-installed: else pip uninstalls this environment's hammerstudy first; the
+    # build backend of this environment when it is recent enough (the dev extra's)
+    no_isolation = ["--no-build-isolation"] if _setuptools_builds_it() else []
     _run([sys.executable, "-m", "pip", "install", "--no-deps", "--quiet", "--ignore-installed",
-          "--prefix", str(env_dir), "-e", str(source)], cwd=tmp_path, env=env)
+          *no_isolation, "--prefix", str(env_dir), "-e", str(source)], cwd=tmp_path, env=env)
     python = env_dir / "bin" / "python"
     purelib = _run([str(python), "-c", "import sysconfig; print(sysconfig.get_paths()"
                     "['purelib'])"], cwd=tmp_path, env=env).stdout.strip()

@@ -69,7 +69,9 @@ def test_injected_failures_are_isolated_and_recorded(design, clean, faulted, tmp
     """A run that raises, one that diverges and one that kills its worker: the other
     29 rows are present and equal to the clean study's, the three carry their reasons,
     and the Sobol analysis imputes only because it is asked to, saying so."""
-    refused = _run(design, tmp_path / "a", env=FAULTS)
+    # the faulted rows again without study.impute: the three failed rows are retried
+    # (and fail again), the 29 stored are not run again
+    refused = _run(design, copy_store(faulted, tmp_path / "a"), env=FAULTS)
     assert refused.returncode == 2
     assert len(refused.stderr.strip().splitlines()) == 1
     assert "study.impute" in refused.stderr and "3 failed" in refused.stderr

@@ -398,23 +398,29 @@ def test_two_stores_sharing_a_study_stop_at_its_budget(tmp_path):
 
 @pytest.mark.slow
 def test_a_qmc_search_extended_continues_its_sequence(tmp_path):
-    """QMC keeps its place in its sequence in the study: 4 trials, then study.trials=8,
-    proposes exactly what a straight 8-trial run proposes."""
+    """QMC keeps its place in its sequence in the study: 2 trials, then study.trials=4,
+    proposes exactly what a straight 4-trial run proposes (rounds of 2: the resumed
+    run's round is a round of the sequence's own; one worker, short windows: only the
+    proposals are compared)."""
     import optuna
 
     design = tmp_path / "qmc.yaml"
-    design.write_text(SEARCH_FILE.replace("sampler: nsga2", "sampler: qmc"))
+    design.write_text(SEARCH_FILE.replace("sampler: nsga2", "sampler: qmc")
+                      .replace("trials: 8", "trials: 4").replace("batch: 4", "batch: 2")
+                      .replace("sim.duration_s=0.5, sim.measure_s=0.2",
+                               "sim.duration_s=0.3, sim.measure_s=0.1"))
 
     def params(store, *extra):
         args = ["study=optimize", f"study.design={design}", f"study.store_dir={store}",
-                "study.name=q", "study.progress=false", f"hydra.run.dir={store}-run", *extra]
+                "study.name=q", "study.progress=false", "study.n_jobs=1",
+                f"hydra.run.dir={store}-run", *extra]
         done = _hammerstudy(args, tmp_path)
         assert done.returncode == 0, done.stderr
         study = optuna.load_study(study_name="q", storage=f"sqlite:///{store}/q/optuna.db")
         return [t.params for t in study.trials]
 
-    params(tmp_path / "resumed", "study.trials=4")
-    resumed = params(tmp_path / "resumed", "study.trials=8")
+    params(tmp_path / "resumed", "study.trials=2")
+    resumed = params(tmp_path / "resumed", "study.trials=4")
     straight = params(tmp_path / "straight")
-    assert len(resumed) == len(straight) == 8
+    assert len(resumed) == len(straight) == 4
     assert resumed == straight
