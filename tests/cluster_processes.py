@@ -125,6 +125,19 @@ class LoopbackCluster:
         with contextlib.suppress(subprocess.TimeoutExpired):
             proc.wait(timeout=10)
 
+    def stop(self, timeout: float = 30.0) -> float:
+        """The shutdown docs/cluster.md gives: SIGTERM to the workers (each nanny closes
+        its worker and leaves the scheduler), wait for them, then SIGTERM to the
+        scheduler and wait; the seconds it took."""
+        start = time.monotonic()
+        for group in (self.workers, [self.scheduler] if self.scheduler else []):
+            for proc in group:
+                with contextlib.suppress(ProcessLookupError, PermissionError):
+                    os.killpg(proc.pid, signal.SIGTERM)
+            for proc in group:
+                proc.wait(timeout=max(0.1, timeout - (time.monotonic() - start)))
+        return time.monotonic() - start
+
     def close(self) -> None:
         for proc in self.processes:
             self.kill(proc)

@@ -189,6 +189,22 @@ def test_dask_cluster_matches_loky_and_never_touches_the_store(
 
 
 @pytest.mark.slow
+def test_the_pages_shutdown_ends_every_process_cleanly(design, cluster, tmp_path):
+    """docs/cluster.md's loopback cluster after a study, stopped as the page says (the
+    workers first, then the scheduler): every process has ended within seconds (no
+    nanny waits out its timeout to SIGKILL its worker) and no log holds a traceback
+    (a worker that finds the scheduler gone while it closes logs CommClosedError)."""
+    c = _two_workers(cluster)
+    _run_in_process(design, tmp_path / "store", "study.executor=dask",
+                    f"study.dask_address={c.address}")
+    took = c.stop()
+    assert all(p.poll() is not None for p in c.processes)
+    assert took < 8.0, f"the shutdown took {took:.1f} s: {c.logs()}"
+    logs = c.logs()
+    assert "Traceback" not in logs and "CommClosedError" not in logs, logs
+
+
+@pytest.mark.slow
 def test_a_worker_killed_mid_study_loses_no_row_and_duplicates_none(
         design, loky_rows, cluster, tmp_path, monkeypatch):
     """SIGKILL to one worker's process group (nanny and worker: its node is lost) after
