@@ -188,6 +188,11 @@ CORPUS = [
       "tool.speed_bpm", "number"),
     C("handle-heavier-than-body", "tool.handle_mass_kg=9", "tool.handle_mass_kg",
       "below tool.mass_body_kg"),
+    # a length typed in millimetres: its unit and allowed range, and what it meant
+    C("length-in-millimetres", "tool.orifice_diameter_m=4", "tool.orifice_diameter_m",
+      "tool.orifice_diameter_m is in m, allowed > 0 m and <= 10 m"),
+    C("length-in-millimetres-crank", "tool.crank_radius_m=8", "tool.crank_radius_m",
+      "tool.crank_radius_m is in m, allowed > 0 m and <= 10 m"),
     C("study-design-unknown", f"study=sobol study.design=no_such_study {STUDY}",
       "study.design", "design_sensitivity"),
     C("study-impute-unknown", f"study=sobol study.impute=zero {STUDY}", "study.impute",
@@ -781,3 +786,41 @@ def test_check_integer_values_names_the_value_it_would_round():
     with pytest.raises(ValueError, match=r"^range: tool\.orifice_count is an integer "
                                          r"parameter, and 4\.5 .* as 4$"):
         check_integer_values("tool.orifice_count", [1.0, 4.5, 8.0], "range")
+
+
+@pytest.mark.parametrize(
+    ("override", "line"),
+    [
+        # the orifice (4 mm typed as 4) lies in the 33 mm bushing: both keys with their
+        # units, the typed key's range, and what 4 mm is in metres
+        ("tool.orifice_diameter_m=4",
+         "tool.orifice_diameter_m = 4 m must be below tool.bushing_length_m = 0.033 m (the "
+         "orifices open and close along the control bushing, Eqs. 3.4-3.13); "
+         "tool.orifice_diameter_m is in m, allowed > 0 m and <= 10 m; the unit is m: 4 is "
+         "4 m (4 mm is tool.orifice_diameter_m=0.004)"),
+        # a value the size of metres gets no millimetre hint
+        ("tool.orifice_diameter_m=0.05",
+         "tool.orifice_diameter_m = 0.05 m must be below tool.bushing_length_m = 0.033 m (the "
+         "orifices open and close along the control bushing, Eqs. 3.4-3.13); "
+         "tool.orifice_diameter_m is in m, allowed > 0 m and <= 10 m"),
+        # out of range: the hint only where the value in metres is allowed
+        ("tool.crank_radius_m=16",
+         "tool.crank_radius_m = 16.0 is out of range: must be <= 10 m; the unit is m: 16 is "
+         "16 m (16 mm is tool.crank_radius_m=0.016)"),
+        ("tool.crank_radius_m=1e300",
+         "tool.crank_radius_m = 1e+300 is out of range: must be <= 10 m"),
+        ("tool.upper_chamber_area_m2=801.74",
+         "tool.upper_chamber_area_m2 = 801.74 is out of range: must be <= 1 m^2; the unit is "
+         "m²: 801.74 is 801.74 m² (801.74 mm² is tool.upper_chamber_area_m2=0.00080174)"),
+    ],
+    ids=["mm-relation", "metres-relation", "mm-range", "huge-range", "mm2-range"],
+)
+def test_a_length_in_millimetres_gets_its_unit_range_and_meaning(override, line):
+    """README: an out-of-range value fails with the key's name and the allowed range. A
+    length typed in millimetres may pass its own range (<= 10 m) and break a relation
+    instead; the line still names the key's unit and range, and what it meant."""
+    import hammerstudy as hs
+
+    with pytest.raises(ValueError) as info:
+        hs.default_case([override])
+    assert str(info.value) == line

@@ -17,7 +17,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from .validation import check_declared, declared, non_negative, positive
+from .validation import check_declared, declared, non_negative, positive, relation_error
 
 __all__ = [
     "ToolParameters",
@@ -175,15 +175,11 @@ class ToolParameters:
     def __post_init__(self) -> None:
         check_declared(self, "tool")
         if self.handle_mass_kg >= self.mass_body_kg:
-            raise ValueError(
-                f"tool.handle_mass_kg = {self.handle_mass_kg:g} must be below "
-                f"tool.mass_body_kg = {self.mass_body_kg:g} (the handle is part of the body)"
-            )
+            raise relation_error(self, "tool", "handle_mass_kg", "must be below",
+                                 "mass_body_kg", "the handle is part of the body")
         if self.min_speed_bpm > self.max_speed_bpm:
-            raise ValueError(
-                f"tool.min_speed_bpm = {self.min_speed_bpm:g} must not exceed "
-                f"tool.max_speed_bpm = {self.max_speed_bpm:g}"
-            )
+            raise relation_error(self, "tool", "min_speed_bpm", "must not exceed",
+                                 "max_speed_bpm")
         if not self.allow_speed_outside_range and not (
             self.min_speed_bpm <= self.speed_bpm <= self.max_speed_bpm
         ):
@@ -192,16 +188,13 @@ class ToolParameters:
                 f"{self.min_speed_bpm:g}-{self.max_speed_bpm:g} bpm "
                 "(set tool.allow_speed_outside_range=true to go beyond)"
             )
-        if self.rod_length_m <= self.crank_radius_m:
-            raise ValueError(
-                f"tool.rod_length_m = {self.rod_length_m:g} must exceed tool.crank_radius_m = "
-                f"{self.crank_radius_m:g} (slider-crank, Eq. 3.1)"
-            )
-        if self.bushing_length_m <= self.orifice_diameter_m:
-            raise ValueError(
-                f"tool.bushing_length_m = {self.bushing_length_m:g} must exceed "
-                f"tool.orifice_diameter_m = {self.orifice_diameter_m:g}"
-            )
+        if self.crank_radius_m >= self.rod_length_m:
+            raise relation_error(self, "tool", "crank_radius_m", "must be below",
+                                 "rod_length_m", "slider-crank, Eq. 3.1")
+        if self.orifice_diameter_m >= self.bushing_length_m:
+            raise relation_error(self, "tool", "orifice_diameter_m", "must be below",
+                                 "bushing_length_m", "the orifices open and close along "
+                                 "the control bushing, Eqs. 3.4-3.13")
 
     @property
     def crank_speed_rad_s(self) -> float:

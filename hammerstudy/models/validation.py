@@ -35,6 +35,8 @@ __all__ = [
     "check_declared",
     "describe_range",
     "check_range",
+    "unit_hint",
+    "relation_error",
 ]
 
 
@@ -221,5 +223,54 @@ def check_range(
         raise ValueError(f"{name} = {value!r} is out of range: must be {side}")
     if high is not None and (number >= high if open_high else number > high):
         side = describe_range(None, high, open_high=open_high, unit=unit)
-        raise ValueError(f"{name} = {value!r} is out of range: must be {side}")
+        raise ValueError(f"{name} = {value!r} is out of range: must be {side}"
+                         + unit_hint(name, number, unit, high))
     return number
+
+
+#: A length [m] or area [m²] at least this large in a key of the tool (whose parts are
+#: centimetres long) was most likely typed in millimetres (mm²).
+_MM_LENGTH_M = 1.0
+_MM_AREA_M2 = 1.0e-2
+
+
+def unit_hint(name: str, value: float, unit: str, high: float | None = None) -> str:
+    """``"; the unit is m: 4 is 4 m (4 mm is tool.orifice_diameter_m=0.004)"`` for a
+    length of 1 m or more (an area of 0.01 m² or more), the size of a value typed in
+    millimetres (mm²), when the value in metres would be allowed (``<= high``);
+    ``""`` otherwise."""
+    for si, small, symbol, scale in (("m", _MM_LENGTH_M, "m", 1e-3),
+                                     ("m^2", _MM_AREA_M2, "m²", 1e-6)):
+        converted = value * scale
+        if unit == si and abs(value) >= small and (high is None or converted <= high):
+            return (f"; the unit is {symbol}: {value:g} is {value:g} {symbol} ({value:g} "
+                    f"m{symbol} is {name}={converted:g})")
+    return ""
+
+
+def relation_error(obj: Any, prefix: str, name: str, relation: str, other: str,
+                   why: str = "") -> ValueError:
+    """The one-line error of a relation between two declared fields of ``obj`` that does
+    not hold: both keys with their values, units and allowed ranges, the reason
+    (``why``) and, for a length or area the size of millimetres, the unit it is in::
+
+        tool.orifice_diameter_m = 4 m must be below tool.bushing_length_m = 0.033 m (the
+        orifice lies in the bushing); tool.orifice_diameter_m is in m, allowed > 0 m and
+        <= 10 m; the unit is m: 4 is 4 m (4 mm is tool.orifice_diameter_m=0.004)
+    """
+    declared_ = quantities(obj)
+
+    def key(field: str) -> tuple[str, str, Quantity]:
+        q = declared_[field]
+        value = getattr(obj, field)
+        unit = f" {q.unit}" if q.unit else ""
+        return f"{prefix}.{field}", f"{value:g}{unit}", q
+
+    a, a_value, qa = key(name)
+    b, b_value, qb = key(other)
+    text = f"{a} = {a_value} {relation} {b} = {b_value}" + (f" ({why})" if why else "")
+    for field, full, q in ((name, a, qa), (other, b, qb)):
+        hint = unit_hint(full, float(getattr(obj, field)), q.unit, q.high)
+        if hint or field == name:
+            text += f"; {full} is in {q.unit or 'no unit'}, allowed {q.allowed()}{hint}"
+    return ValueError(text)
