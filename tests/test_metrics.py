@@ -263,31 +263,33 @@ def test_years_to_blanching_iso_annex_c():
 
 @pytest.mark.parametrize(("a_hw", "hours", "expected"), [
     # A(8) = a_hw sqrt(T / 8 h); T to a value A = 8 h (A / a_hw)^2, by hand
-    (1.0, 4.0, "A(8) at 4 h: 0.71 m/s² — below the EU action value; action value "
-               "reached after more than 24 h"),                      # T = 50 h
-    (2.5, 8.0, "A(8) at 8 h: 2.50 m/s² — below the EU action value; action value "
-               "reached after 8.0 h"),                               # at the value: not above
-    (5.0, 4.0, "A(8) at 4 h: 3.54 m/s² — above the EU action value, below the limit "
-               "value; action value reached after 2.0 h, limit after 8.0 h"),
-    (5.0, 8.0, "A(8) at 8 h: 5.00 m/s² — above the EU action value, below the limit "
-               "value; action value reached after 2.0 h, limit after 8.0 h"),
-    (6.0, 4.0, "A(8) at 4 h: 4.24 m/s² — above the EU action value, below the limit "
-               "value; action value reached after 1.4 h, limit after 5.6 h"),  # 1.39 h
-    (20.0, 4.0, "A(8) at 4 h: 14.14 m/s² — above the EU limit value; limit reached "
-                "after 30 min"),                                     # T = 0.5 h
-    (40.0, 1.0, "A(8) at 1 h: 14.14 m/s² — above the EU limit value; limit reached "
-                "after 8 min"),                                      # T = 0.125 h = 7.5 min
-    (0.0, 4.0, "A(8) at 4 h: 0.00 m/s² — below the EU action value; action value "
-               "reached after never"),
+    (1.0, 4.0, "A(8) at 4 h, axis factor 1.0: 0.71 m/s² — below the EU action value; "
+               "action value reached after more than 24 h"),         # T = 50 h
+    (2.5, 8.0, "A(8) at 8 h, axis factor 1.0: 2.50 m/s² — below the EU action value; "
+               "action value reached after 8.0 h"),                  # at the value: not above
+    (5.0, 4.0, "A(8) at 4 h, axis factor 1.0: 3.54 m/s² — above the EU action value, below "
+               "the limit value; action value reached after 2.0 h, limit after 8.0 h"),
+    (5.0, 8.0, "A(8) at 8 h, axis factor 1.0: 5.00 m/s² — above the EU action value, below "
+               "the limit value; action value reached after 2.0 h, limit after 8.0 h"),
+    (6.0, 4.0, "A(8) at 4 h, axis factor 1.0: 4.24 m/s² — above the EU action value, below "
+               "the limit value; action value reached after 1.4 h, limit after 5.6 h"),  # 1.39 h
+    (20.0, 4.0, "A(8) at 4 h, axis factor 1.0: 14.14 m/s² — above the EU limit value; limit "
+                "reached after 30 min"),                             # T = 0.5 h
+    (40.0, 1.0, "A(8) at 1 h, axis factor 1.0: 14.14 m/s² — above the EU limit value; limit "
+                "reached after 8 min"),                              # T = 0.125 h = 7.5 min
+    (0.0, 4.0, "A(8) at 4 h, axis factor 1.0: 0.00 m/s² — below the EU action value; "
+               "action value reached after never"),
 ])
 def test_exposure_verdict_by_hand(a_hw, hours, expected):
     """The one-line verdict of a run: its region (above the limit value, above the action
     value, below it; a value reached exactly is not above it) and the times, in hours or
     minutes, that follow from ISO 5349-1 Eq. (2) worked out by hand."""
-    from hammerstudy.metrics.exposure import ExposureSettings, exposure_metrics, exposure_verdict
+    from hammerstudy.metrics.exposure import ExposureSettings, exposure_metrics
+    from hammerstudy.report.exposure import verdict_text
 
-    metrics = exposure_metrics(a_hw, ExposureSettings(daily_hours=hours))
-    assert exposure_verdict(metrics, hours) == expected
+    metrics = exposure_metrics(a_hw, ExposureSettings(daily_hours=hours, axis_factor=1.0))
+    assert verdict_text(metrics["a8_m_s2"], metrics["time_to_action_value_h"],
+                        metrics["time_to_limit_value_h"], hours, 1.0) == expected
 
 
 def test_third_octave_sampling_too_slow_for_the_top_band_names_it():
@@ -349,8 +351,8 @@ def test_exposure_of_an_unknown_a_hw_is_unknown():
 
     from hammerstudy.metrics.exposure import EXPOSURE_METRICS, ExposureSettings, exposure_metrics
 
-    unknown = exposure_metrics(math.nan, ExposureSettings(daily_hours=4.0))
+    unknown = exposure_metrics(math.nan, ExposureSettings(daily_hours=4.0, axis_factor=1.0))
     assert set(unknown) == set(EXPOSURE_METRICS)
     assert all(math.isnan(v) for v in unknown.values())
-    still = exposure_metrics(0.0, ExposureSettings(daily_hours=4.0))
+    still = exposure_metrics(0.0, ExposureSettings(daily_hours=4.0, axis_factor=1.0))
     assert still["a8_m_s2"] == 0.0 and still["time_to_limit_value_h"] == math.inf

@@ -231,7 +231,7 @@ def test_calibration_report_gives_a_long_run_means_interval(tmp_path):
     cal.after["nominal"]["handle_acc_hw_rms_m_s2_ci95"] = 0.33
     cal.after["nominal"]["p_uc_max_pa_ci95"] = 0.0
     text = write_calibration_report(cal).read_text()
-    assert "| 6.6 ± 0.33 |" in text
+    assert "| 6.60 ± 0.33 |" in text  # rounded to its uncertainty
     assert "1 of 2 model values after the fit come from motions without a stable period" \
         in text and "median ±5.0 %" in text
     table = pd.read_csv(tmp_path / "calibration.csv")

@@ -13,17 +13,16 @@ import pandas as pd
 import pytest
 
 import hammerstudy
-from hammerstudy.metrics.exposure import ExposureSettings, exposure_metrics, exposure_verdict
+from hammerstudy.metrics.exposure import ExposureSettings, exposure_metrics
 from hammerstudy.models.validation import quantities
 from hammerstudy.report.common import (
     VARIANT_NAMES,
     _group_classes,
     column_label,
-    exposure_lines,
-    exposure_rows,
     short_label,
     variant_label,
 )
+from hammerstudy.report.exposure import exposure_lines, exposure_rows, verdict_text
 from hammerstudy.report.grid import grid_figure, write_grid_report
 from hammerstudy.report.morris import morris_figure, write_morris_report
 from hammerstudy.report.regime_map import regime_map_figure, regime_map_lines
@@ -144,7 +143,7 @@ def _sweep_frame() -> pd.DataFrame:
             "cfg.tool.speed_bpm": speed,
             "cfg.exposure.daily_hours": 4.0,
             "handle_acc_hw_rms_m_s2": a_hw,
-            **exposure_metrics(a_hw, ExposureSettings(daily_hours=4.0)),
+            **exposure_metrics(a_hw, ExposureSettings(daily_hours=4.0, axis_factor=1.0)),
             "blow_energy_j": 3.0 + speed / 1000.0,
             "impact_power_w": (3.0 + speed / 1000.0) * speed / 60.0,
         })
@@ -173,10 +172,17 @@ def test_grid_report_labels_regimes_and_exposure(tmp_path):
     assert "## Exposure: A(8) and the EU values" in text
     verdicts = [ln for ln in text.splitlines() if ln.startswith("- blow rate = ")]
     assert len(verdicts) == 6  # 3 levels × 2 variants (the failed run has no exposure)
-    assert all("A(8) at 4 h:" in ln for ln in verdicts)
-    line = next(ln for ln in verdicts if "1300 bpm · rigid hand" in ln)
-    expected = exposure_verdict(exposure_metrics(2.0, ExposureSettings(daily_hours=4.0)), 4.0)
-    assert expected in line and "(sealed regime)" in line
+    # the sealed run (1300 bpm, rigid hand) is not chipping: no "below the action value"
+    sealed = next(ln for ln in verdicts if "1300 bpm · rigid hand" in ln)
+    assert "not chipping" in sealed and "regime sealed" in sealed
+    assert "A(8)" not in sealed.split(":", 1)[1].split("(")[0] and "below" not in sealed
+    working = [ln for ln in verdicts if ln is not sealed]
+    assert all("A(8) at 4 h, axis factor 1.0:" in ln for ln in working)
+    line = next(ln for ln in working if "1800 bpm · rigid hand" in ln)
+    m = exposure_metrics(2.0 * 1800 / 1300, ExposureSettings(daily_hours=4.0, axis_factor=1.0))
+    expected = verdict_text(m["a8_m_s2"], m["time_to_action_value_h"],
+                            m["time_to_limit_value_h"], 4.0, 1.0)
+    assert expected in line and "laboratory-scaled" in line
     assert "below the action value" in text and "above the limit value" in text
     assert (tmp_path / "grid_blow_energy_j__cfg.tool.speed_bpm.png").stat().st_size > 1024
 
@@ -257,18 +263,24 @@ def test_exposure_rows_and_lines():
     frame = _sweep_frame()
     ex = exposure_rows(frame)
     assert len(ex) == 6 and set(ex["verdict"]) <= {
-        "below the action value", "above the action value", "above the limit value"}
+        "below the action value", "above the action value", "above the limit value",
+        "not chipping"}
+    assert ex.loc[ex["regime"] == "sealed", "verdict"].tolist() == ["not chipping"]
     # without the stored A(8), from a_hw and the daily hours
     bare = frame.drop(columns=["a8_m_s2", "time_to_action_value_h", "time_to_limit_value_h",
                                "years_to_10pct_blanching"])
     ex2 = exposure_rows(bare)
     assert np.allclose(ex2["a8"], ex["a8"]) and list(ex2["line"]) == list(ex["line"])
     lines = exposure_lines(frame)  # one group per hand-arm model
-    assert any(ln.startswith("| 6-DOF bent arm, 75 N push | 3 |") for ln in lines)
-    assert any(ln.startswith("- all runs: median run: A(8) at 4 h") for ln in lines)
-    lines = exposure_lines(frame.drop(columns=["group.hav"]))  # working vs weak regimes
-    assert any(ln.startswith("| working cycle | 5 |") for ln in lines)
-    assert any(ln.startswith("| weak regimes | 1 | 1.414 |") for ln in lines)
+    assert any(ln.startswith("| 6-DOF bent arm, 75 N push | 3 | 0 | model, axis factor 1.0 |")
+               for ln in lines)
+    assert any(ln.startswith("- all runs: median working run: A(8) at 4 h") for ln in lines)
+    # without variants: all runs, the sealed one counted as not chipping, outside the shares
+    lines = exposure_lines(frame.drop(columns=["group.hav"]))
+    model = next(ln for ln in lines if ln.startswith("| all runs | 6 | 1 | model, axis"))
+    # the five working runs: A(8) 2.0, 2.5, 2.8, 3.9, 5.0 m/s² (a_hw √(4/8)), median 2.83
+    assert "| 2.828 | 1.958 – 5.004 | 20 % | 60 % | 20 % |" in model
+    assert not any("1.414" in ln for ln in lines)  # the sealed run's A(8): no verdict
     assert exposure_lines(frame.drop(columns=["a8_m_s2", "handle_acc_hw_rms_m_s2"])) == []
 
 
@@ -533,7 +545,7 @@ def test_morris_report_units_and_regime_map(tmp_path):
     assert "mu* ± CI [m/s²]" in text and "sigma [m/s²]" in text
     assert "| blow rate [bpm] | `tool.speed_bpm` |" in text
     assert "## Regime map" in text and "multi-impact" in text
-    assert "## Exposure: A(8) and the EU values" in text and "A(8) at 2 h:" in text
+    assert "## Exposure: A(8) and the EU values" in text and "A(8) at 2 h, axis factor 1.0:" in text
     for header in _table_headers(text):
         _assert_no_raw_keys(header)
     fig = morris_figure(results["handle_acc_hw_rms_m_s2"], "handle_acc_hw_rms_m_s2")

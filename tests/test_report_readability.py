@@ -19,6 +19,7 @@ import hammerstudy.report.regime_map as regime_map_module
 import hammerstudy.report.sobol as sobol_module
 from hammerstudy.report.common import (
     TITLE_CHARS,
+    column_label,
     display_label,
     display_unit,
     plain_axes,
@@ -501,3 +502,86 @@ def test_grid_report_tables_and_csv_give_the_working_mean(tmp_path):
     assert math.isnan(csv.loc[2600.0, "mean_working"])
     assert list(csv["n_working"]) == [2, 3, 3, 0] and list(csv["n_weak"]) == [1, 0, 0, 3]
     assert list(csv["n"]) == [3, 3, 3, 3]  # every plotted run, as before
+
+
+# --------------------------------------------------------------------------------------
+# (d) the Sobol' report opens with a one-screen summary; plot titles say what they show
+# --------------------------------------------------------------------------------------
+def test_sobol_report_opens_with_a_one_screen_summary(sobol_study, tmp_path):
+    """Before the reading guide and the details: per metric its verdict and top factors,
+    the regime shares and the exposure verdict, in one screen (at most 40 lines)."""
+    _, _, results, conv, frame = sobol_study
+    frame = frame.assign(**{"cfg.exposure.daily_hours": 4.0})
+    text = write_sobol_report(tmp_path, results, convergence=conv, factors=FACTORS, seed=1,
+                              frame=frame, title="Sobol' indices", study_id=STUDY_ID,
+                              description=DESCRIPTION, conditional_resamples=10).read_text()
+    summary = text[text.index("## Summary"):text.index("**How to read this report.**")]
+    assert text.index("## Summary") < text.index("## Verdicts")
+    assert len(summary.strip().splitlines()) <= 40
+    for m in METRICS:
+        row = next(ln for ln in summary.splitlines() if ln.startswith(f"| {column_label(m)} |"))
+        assert ("converged" in row or "not converged" in row) and row.count(",") >= 2, row
+    assert "Regimes: working cycle" in summary and "sealed" in summary
+    assert "| model, axis factor 1.0 |" in summary
+    assert "| laboratory-scaled, axis factor 1.7 |" in summary
+    assert "Median working run: A(8) at 4 h, axis factor 1.0:" in summary
+    assert "run(s) not chipping (sealed:" in summary and "Validation:" in summary
+
+
+def test_ecdf_plot_names_its_metric_and_its_legend_covers_no_curve(tmp_path, monkeypatch):
+    import hammerstudy.report.uncertainty as uncertainty_module
+
+    figures = []
+
+    def keep(fig, path):
+        figures.append(fig)
+        return path
+
+    monkeypatch.setattr(uncertainty_module, "save_figure", keep)
+    values = np.linspace(1.0, 9.0, 200)
+    titles = []
+    for metric in ("a8_m_s2", "handle_acc_hw_rms_m_s2"):
+        uncertainty_module._ecdf_figure(values, metric, tmp_path / "x.png", 0.95, STUDY_ID)
+        fig = figures[-1]
+        ax = fig.axes[0]
+        titles.append(ax.get_title())
+        assert ax.get_title().startswith(display_label(metric).split(" [")[0])
+        assert "200 rows" in ax.get_title()
+        fig.canvas.draw()
+        legend = ax.get_legend().get_window_extent()
+        assert legend.y1 < ax.get_window_extent().y0  # below the axes, off every curve
+        assert f"uncertainty study {STUDY_ID}" in [t.get_text() for t in fig.texts]
+        _close(fig)
+    assert titles[0] != titles[1]
+
+
+def test_pareto_plot_title_says_what_it_shows():
+    from types import SimpleNamespace
+
+    from hammerstudy.report.search import _plot_title
+
+    spec = SimpleNamespace(objectives=[SimpleNamespace(metric="handle_acc_hw_rms_m_s2"),
+                                       SimpleNamespace(metric="blow_energy_j")],
+                           description=DESCRIPTION)
+    title = _plot_title(SimpleNamespace(study_file=spec, study_id="opt-1"), 160, 12)
+    first, second = title.split("\n")
+    assert first == ("Pareto front of handle a_hw and blow energy: 12 of 160 trials "
+                     "(study opt-1)")
+    assert second == short_description(DESCRIPTION)
+
+
+@pytest.mark.parametrize(("value", "half_width", "text"), [
+    (3.40712, 0.05863, "3.407 ± 0.059"),     # the optimize report's "3.407 ± 0.05863"
+    (1755.3, 23.4, "1755 ± 23"),
+    (483007.0, 1234.0, "483000 ± 1200"),
+    (0.4911, 0.0152, "0.491 ± 0.015"),
+    (2.0, 0.0996, "2.00 ± 0.10"),            # rounds up to 0.10: still two digits
+    (-3.2, 0.11, "-3.20 ± 0.11"),
+    (7.0, 0.0, "7"),                         # no interval: the value alone
+    (5.123, math.nan, "5.123"),
+    (math.nan, 0.1, "n/a"),
+])
+def test_a_value_is_rounded_to_its_uncertainty(value, half_width, text):
+    from hammerstudy.report.common import fmt_pm
+
+    assert fmt_pm(value, half_width) == text

@@ -77,7 +77,7 @@ def test_blanching_years_follow_a8_not_a_hv(daily_hours):
 
     a_hv = 7.37
     a8 = a_hv * math.sqrt(daily_hours / 8.0)
-    m = exposure_metrics(a_hv, ExposureSettings(daily_hours=daily_hours))
+    m = exposure_metrics(a_hv, ExposureSettings(daily_hours=daily_hours, axis_factor=1.0))
     assert m["a8_m_s2"] == pytest.approx(a8, rel=1e-12)
     assert m["years_to_10pct_blanching"] == pytest.approx(_annex_c_years(a8), rel=1e-12)
     assert m["time_to_action_value_h"] == pytest.approx(8.0 * (2.5 / a_hv) ** 2, rel=1e-12)

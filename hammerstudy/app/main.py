@@ -3,8 +3,9 @@
 Composes ``hammerstudy/conf/config.yaml`` (tool, hand-arm, glove, workpiece, solver and study
 groups) and runs what ``study`` asks for:
 
-* ``study=single`` (default): one simulation; prints its metrics (beside the thesis's
-  nominal values when the tool, hand and workpiece are nominal), writes
+* ``study=single`` (default): one simulation; prints what ran, its metrics (beside the
+  thesis's nominal values when the tool, hand and workpiece are nominal) and its
+  exposure verdict (:mod:`hammerstudy.report.single_run`), writes
   ``metrics.json`` and a one-row Parquet store into the run directory, and with
   ``rerun=save`` the time series as ``run.rrd`` (``rerun=spawn`` opens the viewer).
   In a multirun (``-m``) every job adds its row to the sweep directory's store and
@@ -122,8 +123,8 @@ from hydra.core.hydra_config import HydraConfig  # noqa: E402
 from hydra.types import RunMode  # noqa: E402
 from omegaconf import DictConfig  # noqa: E402
 
-from ..metrics.exposure import exposure_verdict  # noqa: E402
 from ..report.chapter4 import nominal_thesis_values  # noqa: E402
+from ..report.single_run import single_run_text  # noqa: E402
 from ..sim.run import SimulationError, set_cache_dir, simulate_case  # noqa: E402
 from ..study.execute import StudyInterrupted  # noqa: E402
 from ..study.session import cannot_write  # noqa: E402
@@ -138,36 +139,6 @@ log = logging.getLogger("hammerstudy")
 
 _DEBUG = False
 _USER_ERRORS = (ValueError, SimulationError)
-
-
-def steady_state_line(result) -> str:
-    """``regime: working; steady state: periodic, 4 revolutions (residual 2.1e-04,
-    largest Floquet multiplier 0.51)``."""
-    text = f"regime: {result.regime}; steady state: {result.orbit}"
-    if result.period_revs:
-        mu = result.floquet_multipliers
-        largest = f", largest Floquet multiplier {abs(mu[0]):.2f}" if len(mu) else ""
-        text += (f", {result.period_revs} revolution{'s' if result.period_revs > 1 else ''}"
-                 f" (residual {result.residual:.1e}{largest})")
-    note = result.info.get("note")
-    return f"{text}; {note}" if note and result.orbit != "periodic" else text
-
-
-def format_metrics(
-    metrics: dict[str, float], heading: str, reference: dict[str, float] | None
-) -> str:
-    """A plain-text metrics table; with ``reference``, the thesis value and our error."""
-    header = f"{'metric':34s} {'ours':>14s}" + (
-        f" {'thesis':>14s} {'error':>8s}" if reference else ""
-    )
-    lines = [heading, header]
-    for name, value in metrics.items():
-        line = f"{name:34s} {value:14.6g}"
-        if reference and name in reference:
-            ref = reference[name]
-            line += f" {ref:14.6g} {100.0 * (value / ref - 1.0):+7.1f}%"
-        lines.append(line)
-    return "\n".join(lines)
 
 
 def _is_nominal(overrides: list[str]) -> bool:
@@ -252,8 +223,8 @@ def _single(cfg: DictConfig, overrides: list[str], hydra_cfg) -> float:
         log.error("job %d failed: %s", index, error)
         return math.nan
     reference = nominal_thesis_values() if _is_nominal(overrides) else None
-    print(format_metrics(result.metrics, steady_state_line(result), reference))
-    print(exposure_verdict(result.metrics, case.exposure.daily_hours))
+    print(single_run_text(case, result, reference=reference, choices=_group_choices(),
+                          overrides=overrides))
     record = record_from_result(
         result,
         study_id=study_id,

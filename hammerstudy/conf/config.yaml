@@ -15,6 +15,12 @@ exposure:
   # (ISO 5349-1 Eq. 2; Directive 2002/44/EC). A choice, not a thesis value: half an
   # 8 h shift on the trigger; set your own, e.g. exposure.daily_hours=2.
   daily_hours: 4.0
+  # a_hv = axis_factor x a_hw: the model gives one axis (along the tool), and ISO 5349-1
+  # estimates the vibration total value from the axis of greatest vibration with a factor
+  # of 1.0 to 1.7. 1.0 (the axis alone) is the thesis's and the laboratory's quantity
+  # (Table 4.5), the one the model is validated against; every verdict also gives the
+  # verdict at 1.0 and 1.7 where they differ (docs/model.md, "Exposure and health risk").
+  axis_factor: 1.0
 
 rerun: "off"     # off | save (an .rrd in the run directory) | spawn (open the viewer)
 resume: true     # skip runs already stored (status ok or weak-regime) in the same store

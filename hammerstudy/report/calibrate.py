@@ -16,7 +16,7 @@ import pandas as pd
 
 from ..sim.catalogue import metric_info
 from ..study.calibrate import Calibration, scaled, score
-from .common import column_label, fmt_g, md_table
+from .common import column_label, fmt_g, fmt_pm, md_table, rounded_pair
 
 __all__ = ["write_calibration_report", "summary", "stopped_early", "bound_flag"]
 
@@ -114,11 +114,12 @@ def write_calibration_report(cal: Calibration) -> Path:
         u = scaled(f, cal.fitted[f.name])
         at_bound = min(u, 1.0 - u) <= AT_BOUND
         flag = bound_flag(f, cal.fitted[f.name])
-        error = "" if not math.isfinite(std) else f"± {fmt_g(std)}"
+        fitted, half = rounded_pair(cal.fitted[f.name], std)
+        error = f"± {half}" if half else ("" if not math.isfinite(std) else "± 0")
         if early and error:
             error += " (not converged)"
         rows.append([column_label(f"cfg.{f.name}"), f"`{f.name}`", fmt_g(cal.start[f.name]),
-                     fmt_g(cal.fitted[f.name]), error,
+                     fitted, error,
                      f"{fmt_g(f.low)} - {fmt_g(f.high)}", flag])
         records.append({"key": f.name, "start": cal.start[f.name],
                         "fitted": cal.fitted[f.name], "standard_error": std, "low": f.low,
@@ -165,9 +166,7 @@ def write_calibration_report(cal: Calibration) -> Path:
         info = metric_info(r["metric"])
         target_rows.append([r["group"], r["case"], info.label, info.unit, fmt_g(r["target"]),
                             fmt_g(r["model_before"]), f"{r['error_before_pct']:+.1f} %",
-                            fmt_g(r["model_after"]) + (
-                                f" ± {fmt_g(r['model_after_ci95'])}"
-                                if r["model_after_ci95"] > 0 else ""),
+                            fmt_pm(r["model_after"], r["model_after_ci95"]),
                             f"{r['error_after_pct']:+.1f} %",
                             {True: "agrees", False: "**differs**", None: ""}[
                                 r["direction_after"]]])

@@ -35,9 +35,9 @@ below the plot).
 :data:`ORBIT_NAMES` every orbit label its words and :data:`ORBIT_STYLE` the mark of the
 non-periodic orbits (:data:`MARKED_ORBITS`: quasi-periodic, chaotic, unstable and not
 converged, measured as
-long-run means) on the maps; :func:`regime_share_lines` and :func:`exposure_lines` are
-sections the design and grid reports share (the regime map is
-:mod:`hammerstudy.report.regime_map`).
+long-run means) on the maps; :func:`regime_share_lines` is a section the design and
+grid reports share (the exposure section is :mod:`hammerstudy.report.exposure`, the
+regime map :mod:`hammerstudy.report.regime_map`).
 """
 
 from __future__ import annotations
@@ -57,14 +57,14 @@ import pandas as pd
 
 __all__ = [
     "check_metrics", "META_COLUMNS", "PLOTTED_STATUSES", "DIGITS", "factor_info", "factor_lines",
-    "finite", "fmt_g", "md", "md_table", "fmt_num", "pyplot", "save_figure", "select_rows", "slug",
+    "finite", "fmt_g", "fmt_pm", "rounded_pair", "UNCERTAINTY_DIGITS", "md", "md_table", "fmt_num",
+    "pyplot", "save_figure", "select_rows", "slug",
     "unique_slugs",
     "ColumnInfo", "column_info", "column_label", "short_label", "named", "pretty_unit", "fmt_value",
     "GROUP_NAMES", "VARIANT_NAMES", "variant_label", "variant_columns", "variant_groups",
     "REGIME_NAMES", "REGIME_MEANINGS", "ORBIT_MEANINGS", "REGIME_STYLE", "regime_style",
     "ORBIT_NAMES", "ORBIT_STYLE", "MARKED_ORBITS", "orbit_name", "orbit_style",
-    "regime_guide", "EXPOSURE_CLASSES", "exposure_rows", "exposure_lines",
-    "regime_share_lines", "working_mask", "labels_of",
+    "regime_guide", "regime_share_lines", "working_mask", "labels_of",
     "DISPLAY_UNITS", "display_unit", "display_label", "display_scale", "plain_axes",
     "TITLE_CHARS", "short_description", "title_figure",
 ]
@@ -157,6 +157,39 @@ def fmt_num(x: Any, digits: int = DIGITS) -> str:
 
 def fmt_g(x: Any) -> str:
     return f"{float(x):.4g}" if finite(x) else "n/a"
+
+
+#: Significant digits of an uncertainty (a half-width) in :func:`fmt_pm`.
+UNCERTAINTY_DIGITS = 2
+
+
+def rounded_pair(value: Any, half_width: Any) -> tuple[str, str]:
+    """``(value, half-width)`` as texts rounded together: the half-width to
+    :data:`UNCERTAINTY_DIGITS` significant digits and the value to the same decimal
+    place (``3.40712, 0.05863`` → ``("3.407", "0.059")``); without a positive finite
+    half-width, the value by :func:`fmt_g` and ``""``."""
+    if not finite(value):
+        return "n/a", ""
+    if not (finite(half_width) and float(half_width) > 0):
+        return fmt_g(value), ""
+    v, h0 = float(value), float(half_width)
+    place = UNCERTAINTY_DIGITS - 1 - math.floor(math.log10(h0))
+    h = round(h0, place)
+    if math.floor(math.log10(h)) != math.floor(math.log10(h0)):
+        place -= 1  # 0.0996 rounds up to 0.10: one digit fewer
+        h = round(h0, place)
+    decimals = max(place, 0)
+    return f"{round(v, place):.{decimals}f}", f"{h:.{decimals}f}"
+
+
+def fmt_pm(value: Any, half_width: Any, unit: str = "") -> str:
+    """A value rounded to its uncertainty (:func:`rounded_pair`): ``3.40712, 0.05863``
+    → ``"3.407 ± 0.059"``, ``1755.3, 23.4`` → ``"1755 ± 23"``, ``483007, 1234`` →
+    ``"483000 ± 1200"``; without a positive finite half-width, the value alone. The one
+    place every report rounds a value with its interval."""
+    text, half = rounded_pair(value, half_width)
+    tail = f" {unit}" if unit and text != "n/a" else ""
+    return f"{text} ± {half}{tail}" if half else f"{text}{tail}"
 
 
 def pyplot():
@@ -686,128 +719,4 @@ def regime_share_lines(frame: pd.DataFrame) -> list[str]:
             rows.append((name, f"`{k}`", int(counts[k]), f"{100 * counts[k] / n:.0f} %",
                          meanings.get(k, "")))
         lines += ["", *md_table((title, "label", "rows", "share", "meaning"), rows)]
-    return lines
-
-
-# --------------------------------------------------------------------------------------
-# exposure: A(8) and the EU verdict
-# --------------------------------------------------------------------------------------
-#: Verdict classes of a daily exposure A(8) against the EU values (2002/44/EC).
-EXPOSURE_CLASSES = ("below the action value", "above the action value",
-                    "above the limit value")
-_HOURS = "cfg.exposure.daily_hours"
-
-
-def _exposure_class(a8: float) -> str:
-    from ..metrics.exposure import EU_ACTION_VALUE_M_S2, EU_LIMIT_VALUE_M_S2
-
-    if a8 > EU_LIMIT_VALUE_M_S2:
-        return EXPOSURE_CLASSES[2]
-    if a8 > EU_ACTION_VALUE_M_S2:
-        return EXPOSURE_CLASSES[1]
-    return EXPOSURE_CLASSES[0]
-
-
-def exposure_rows(frame: pd.DataFrame) -> pd.DataFrame | None:
-    """Per row that ran: ``a8``, ``hours``, ``t_action``, ``t_limit``, ``verdict``
-    (one of :data:`EXPOSURE_CLASSES`) and ``line`` (the one-line
-    :func:`~hammerstudy.metrics.exposure.exposure_verdict`), indexed like ``frame``.
-
-    Uses the rows' ``a8_m_s2`` and times at ``cfg.exposure.daily_hours``, or works them
-    out from ``handle_acc_hw_rms_m_s2``; None when neither is there.
-    """
-    from ..metrics.exposure import (
-        REFERENCE_DURATION_H,
-        exposure_verdict,
-        time_to_action_value_h,
-        time_to_limit_value_h,
-    )
-
-    rows = frame
-    if "status" in frame.columns:
-        rows = frame[frame["status"].astype(object).ne("failed")]
-    hw = pd.to_numeric(rows.get("handle_acc_hw_rms_m_s2"), errors="coerce") if (
-        "handle_acc_hw_rms_m_s2" in rows.columns) else None
-    a8 = pd.to_numeric(rows["a8_m_s2"], errors="coerce") if "a8_m_s2" in rows.columns else None
-    hours = pd.to_numeric(rows[_HOURS], errors="coerce") if _HOURS in rows.columns else None
-    if a8 is None and (hw is None or hours is None):
-        return None
-    if hours is None:
-        if hw is None:
-            return None
-        with np.errstate(divide="ignore", invalid="ignore"):
-            hours = REFERENCE_DURATION_H * (a8 / hw) ** 2
-    if a8 is None:
-        a8 = hw * np.sqrt(hours / REFERENCE_DURATION_H)
-    out = pd.DataFrame({"a8": a8.astype(float), "hours": hours.astype(float)}, index=rows.index)
-    for col, fn in (("t_action", time_to_action_value_h), ("t_limit", time_to_limit_value_h)):
-        src = "time_to_action_value_h" if col == "t_action" else "time_to_limit_value_h"
-        if src in rows.columns:
-            out[col] = pd.to_numeric(rows[src], errors="coerce").astype(float)
-        elif hw is not None:
-            out[col] = [fn(v) if finite(v) and v > 0 else math.inf for v in hw]
-        else:
-            out[col] = math.nan
-    out = out[np.isfinite(out["a8"]) & np.isfinite(out["hours"])]
-    out["verdict"] = [_exposure_class(v) for v in out["a8"]]
-    out["line"] = [
-        exposure_verdict({"a8_m_s2": r.a8, "time_to_action_value_h": r.t_action,
-                          "time_to_limit_value_h": r.t_limit}, r.hours)
-        for r in out.itertuples()
-    ]
-    return out
-
-
-def exposure_lines(
-    frame: pd.DataFrame,
-    groups: Sequence[tuple[str, pd.Series]] | None = None,
-    *,
-    heading: str = "## Exposure: A(8) and the EU values",
-) -> list[str]:
-    """The exposure section: A(8) at the rows' ``exposure.daily_hours`` and the share of
-    rows in each verdict class, per group (``(name, boolean mask over frame)``;
-    default: all rows, then the working rows and the weak regimes when both occur, or
-    one group per variant when a ``group.<g>`` column varies), with the verdict line of
-    each group's median and worst row."""
-    from ..metrics.exposure import EU_ACTION_VALUE_M_S2, EU_LIMIT_VALUE_M_S2
-
-    ex = exposure_rows(frame)
-    if ex is None or ex.empty:
-        return []
-    if groups is None:
-        groups = [("all runs", pd.Series(True, index=frame.index))]
-        vcols = variant_columns(frame)
-        if vcols:
-            groups += variant_groups(frame, vcols)
-        elif "regime" in frame.columns:
-            w = working_mask(frame)
-            weak = frame["status"].astype(object).eq("weak-regime") if (
-                "status" in frame.columns) else ~w
-            if w.any() and weak.any():
-                groups += [("working cycle", w), ("weak regimes", weak)]
-    hours = sorted(set(ex["hours"].round(6)))
-    at = " / ".join(f"{h:g} h" for h in hours)
-    lines = ["", heading, ""]
-    lines.append(
-        f"A(8) = a_hw √(T / 8 h) at the daily use T = exposure.daily_hours = {at} (ISO 5349-1 "
-        f"Eq. 2; one modelled axis, a_hv = a_hw), against the EU action value "
-        f"{EU_ACTION_VALUE_M_S2:g} m/s² and limit value {EU_LIMIT_VALUE_M_S2:g} m/s² "
-        "(2002/44/EC). Failed runs have no exposure and are left out.")
-    rows = []
-    verdicts = []
-    for name, mask in groups:
-        idx = [i for i in ex.index if bool(mask.get(i, False))]
-        sub = ex.loc[idx]
-        if sub.empty:
-            continue
-        shares = [f"{100 * (sub['verdict'] == c).mean():.0f} %" for c in EXPOSURE_CLASSES]
-        order = sub.sort_values("a8", kind="stable")
-        median_row = order.iloc[(len(order) - 1) // 2]
-        worst = order.iloc[-1]
-        rows.append((name, len(sub), fmt_g(median_row["a8"]),
-                     f"{fmt_g(sub['a8'].min())} – {fmt_g(sub['a8'].max())}", *shares))
-        verdicts.append(f"- {name}: median run: {median_row['line']}"
-                        + (f"; worst run: {worst['line']}" if len(order) > 1 else ""))
-    lines += ["", *md_table(("runs", "n", "A(8) of the median run [m/s²]",
-                             "A(8) range [m/s²]", *EXPOSURE_CLASSES), rows), "", *verdicts]
     return lines

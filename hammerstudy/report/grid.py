@@ -44,8 +44,6 @@ from .common import (
     display_label,
     display_scale,
     display_unit,
-    exposure_lines,
-    exposure_rows,
     fmt_g,
     fmt_value,
     md,
@@ -64,6 +62,7 @@ from .common import (
     variant_groups,
     variant_label,
 )
+from .exposure import exposure_lines, exposure_rows, line_with_lab
 from .regime_map import regime_map_figure
 
 __all__ = ["write_grid_report", "grid_figure", "weak_regime_mask", "MAX_VERDICT_LINES"]
@@ -290,7 +289,9 @@ def _verdict_lines(
     data: pd.DataFrame, factors: Sequence[str], vcols: Sequence[str]
 ) -> list[str]:
     """One exposure verdict line per level combination and variant (or per level of the
-    first factor and variant, the worst run over the others, when there are too many)."""
+    first factor and variant, the worst run over the others, when there are too many):
+    the median (or worst) working run's, with its laboratory-scaled reading; a
+    combination without a working run has no verdict (the tool is not chipping)."""
     ex = exposure_rows(data)
     if ex is None or ex.empty:
         return []
@@ -301,21 +302,24 @@ def _verdict_lines(
     if worst:
         keys = [factors[0], *vcols]
     lines = ["", "Verdict per level and variant" + (
-        f" (worst run over the other factors; {n_groups} combinations are too many to list):"
-        if worst else ":"), ""]
+        f" (worst working run over the other factors; {n_groups} combinations are too "
+        "many to list):" if worst else ":"), ""]
     grouped = rows.groupby(keys, sort=True, dropna=False)
     for key, g in grouped:
         key = key if isinstance(key, tuple) else (key,)
-        e = ex.loc[g.index].sort_values("a8", kind="stable")
-        pick = e.iloc[-1] if worst else e.iloc[(len(e) - 1) // 2]
         where = _combo_text(keys[: len(keys) - len(vcols)], key[: len(keys) - len(vcols)])
         if vcols:
             where += " · " + _variant_names(vcols, tuple(key[len(keys) - len(vcols):]))
-        regime = data.loc[pick.name, "regime"] if "regime" in data.columns else None
+        e = ex.loc[g.index]
+        working = e[e["working"]].sort_values("a8", kind="stable")
+        if working.empty:
+            lines.append(f"- {where}: {e['line'].iloc[0]}")
+            continue
+        pick = working.iloc[-1] if worst else working.iloc[(len(working) - 1) // 2]
         note = ""
-        if isinstance(regime, str) and regime != "working":
-            note = f" ({regime_style(regime)[2]} regime)"
-        lines.append(f"- {where}: {pick['line']}{note}")
+        if len(working) < len(e):
+            note = f" ({len(e) - len(working)} of {len(e)} runs not chipping)"
+        lines.append(f"- {where}: {line_with_lab(pick)}{note}")
     return lines
 
 

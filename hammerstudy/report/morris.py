@@ -30,12 +30,12 @@ from .common import (
     column_label,
     display_label,
     display_unit,
-    exposure_lines,
     factor_info,
     factor_lines,
     finite,
     fmt_g,
     fmt_num,
+    fmt_pm,
     md,
     md_table,
     plain_axes,
@@ -46,6 +46,7 @@ from .common import (
     title_figure,
     unique_slugs,
 )
+from .exposure import exposure_lines
 from .noise import (
     missing_ci_line,
     noise_cell,
@@ -271,7 +272,7 @@ def write_morris_report(
                     rank,
                     column_label(fac, units.get(fac)),
                     f"`{fac}`",
-                    f"{fmt_g(row['mu_star'])} ± {fmt_g(row['mu_star_conf'])}",
+                    fmt_pm(row["mu_star"], row["mu_star_conf"]),
                     fmt_g(row["mu"]),
                     fmt_g(row["sigma"]),
                     fmt_num(ratio, 2),

@@ -16,11 +16,11 @@ from pathlib import Path
 
 import pandas as pd
 
-from ..metrics.exposure import exposure_verdict
 from ..sim.catalogue import axis_label, metric_info
 from ..study.search import SearchRun, pareto_front, safe_url
 from ..study.store import REPORTS_DIR
-from .common import column_label, fmt_g, md_table, pyplot, save_figure
+from .common import column_label, fmt_g, fmt_pm, md_table, pyplot, save_figure, short_description
+from .exposure import validation_line, verdict_cell
 
 __all__ = ["write_search_report", "VERIFY_TOLERANCE", "VERIFY_OVERRIDES", "rerun_agrees",
            "within_noise_of", "constraint_margins", "hypervolume_2d", "hypervolume_history",
@@ -121,10 +121,20 @@ def _plot(run: SearchRun, front: pd.DataFrame, path: Path) -> Path | None:
     arrows = {"minimize": "lower is better", "maximize": "higher is better"}
     ax.set_xlabel(f"{axis_label(x)} ({arrows[objectives[0].direction]})")
     ax.set_ylabel(f"{axis_label(y)} ({arrows[objectives[1].direction]})")
-    ax.set_title(f"Design search {run.study_id}")
+    ax.set_title(_plot_title(run, len(frame), len(front)), fontsize=10)
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8)
     return save_figure(fig, path)
+
+
+def _plot_title(run: SearchRun, trials: int, front: int) -> str:
+    """What the Pareto plot shows: the two objectives, the trials and the front, the
+    study (and its description, shortened, on a second line)."""
+    x, y = (o.metric for o in run.study_file.objectives[:2])
+    text = (f"Pareto front of {metric_info(x).label} and {metric_info(y).label}: "
+            f"{front} of {trials} trials (study {run.study_id})")
+    description = short_description(run.study_file.description)
+    return f"{text}\n{description}" if description else text
 
 
 def constraint_margins(record: Mapping, constraints: Sequence) -> str:
@@ -206,8 +216,8 @@ def convergence_line(history: list[tuple[int, float]]) -> str:
 
 def _exposure_limits(ax, run: SearchRun, axes_metrics: tuple[str, str]) -> None:
     """The EU action and limit values (2002/44/EC) on an a_hw or A(8) axis, where they
-    fall inside it: A(8) directly, a_hw at the study's daily exposure
-    (A(8) = a_hw sqrt(T / 8 h), ISO 5349-1 Eq. 2)."""
+    fall inside it: A(8) directly, a_hw at the study's daily exposure and axis factor
+    (A(8) = k a_hw sqrt(T / 8 h), ISO 5349-1 Eq. 2; k = 1 for a store without it)."""
     from ..metrics.exposure import (
         EU_ACTION_VALUE_M_S2,
         EU_LIMIT_VALUE_M_S2,
@@ -216,11 +226,13 @@ def _exposure_limits(ax, run: SearchRun, axes_metrics: tuple[str, str]) -> None:
 
     hours = run.frame.get("cfg.exposure.daily_hours")
     hours = float(hours.iloc[0]) if hours is not None and len(hours) else math.nan
+    factor = run.frame.get("cfg.exposure.axis_factor")
+    factor = float(factor.iloc[0]) if factor is not None and len(factor) else 1.0
     for axis, metric in zip("xy", axes_metrics, strict=True):
         if metric == "a8_m_s2":
             scale = 1.0
         elif metric == "handle_acc_hw_rms_m_s2" and math.isfinite(hours) and hours > 0:
-            scale = math.sqrt(REFERENCE_DURATION_H / hours)
+            scale = math.sqrt(REFERENCE_DURATION_H / hours) / factor
         else:
             continue
         low, high = ax.get_xlim() if axis == "x" else ax.get_ylim()
@@ -231,7 +243,8 @@ def _exposure_limits(ax, run: SearchRun, axes_metrics: tuple[str, str]) -> None:
                 line = ax.axvline if axis == "x" else ax.axhline
                 line(at, color="tab:orange", linestyle=style, linewidth=1.2,
                      label=f"{name} (A(8) {value:g} m/s²" + (
-                         f" at {hours:g} h/day)" if scale != 1.0 else ")"))
+                         f" at {hours:g} h/day, axis factor {factor:.1f})"
+                         if metric != "a8_m_s2" else ")"))
 
 
 def rerun_gap(again: Mapping[str, float], stored: Mapping[str, float],
@@ -317,12 +330,11 @@ def write_search_report(
         nominal = _nominal_row(run)
         header = ["trial", *[column_label(c) for c in factor_columns],
                   *[axis_label(m) for m in objectives], "orbit", "regime",
-                  "constraint margins", "exposure (A(8))", "re-run check"]
+                  "constraint margins", "exposure verdict (A(8))", "re-run check"]
         rows, gaps, agree = [], {}, {}
         noisy = within_noise_of(front, run.study_file.objectives)
         for record in front.to_dict("records"):
-            verdict = exposure_verdict(record, float(record.get("cfg.exposure.daily_hours",
-                                                               math.nan)))
+            verdict = verdict_cell(record)
             check = ""
             if verification is not None:
                 index = int(record["sample_index"])
@@ -342,8 +354,7 @@ def write_search_report(
                 orbit += f" (within noise of trial {noisy[int(record['sample_index'])]})"
 
             def value(m: str, record=record) -> str:
-                ci = _ci(record, m)
-                return fmt_g(record[m]) + (f" ± {fmt_g(ci)}" if ci > 0 else "")
+                return fmt_pm(record[m], _ci(record, m))
 
             rows.append([int(record["sample_index"]),
                          *[fmt_g(record[c]) for c in factor_columns],
@@ -351,13 +362,17 @@ def write_search_report(
                          str(record.get("regime", "")),
                          constraint_margins(record, run.study_file.constraints), verdict,
                          check])
-        lines += ["## The Pareto front", "", *md_table(header, rows), ""]
+        lines += ["## The Pareto front", "", *md_table(header, rows), "",
+                  "The exposure verdict of each design: A(8) at its daily hours and axis "
+                  "factor (`exposure.daily_hours`, `exposure.axis_factor`), its "
+                  "laboratory-scaled reading, and the verdict at the ends of the axis "
+                  "factor's range (1.0 to 1.7, ISO 5349-1) where it differs. "
+                  + validation_line(), ""]
         if nominal is not None and nominal["status"] != "failed":
             lines += [f"Nominal design ({_nominal_name(run)}): " + ", ".join(
-                f"{metric_info(m).label} {fmt_g(nominal[m])} {metric_info(m).unit}"
-                for m in objectives) + "; " + exposure_verdict(
-                nominal.to_dict(), float(nominal.get("cfg.exposure.daily_hours", math.nan))),
-                ""]
+                f"{metric_info(m).label} {fmt_pm(nominal[m], _ci(nominal.to_dict(), m))} "
+                f"{metric_info(m).unit}" for m in objectives) + "; "
+                + verdict_cell(nominal.to_dict()), ""]
         moving = [r for r in front.to_dict("records")
                   if str(r.get("orbit", "periodic")) not in PERIODIC_ORBITS]
         if moving:

@@ -66,21 +66,24 @@ from ..sim.catalogue import metric_info
 from ..study.given_data import PawnIndices, analyze_pawn
 from ..study.sensitivity import SobolIndices
 from .common import (
+    REGIME_NAMES,
     check_metrics,
     column_label,
-    exposure_lines,
     factor_info,
     factor_lines,
     finite,
     fmt_num,
+    labels_of,
     md,
     md_table,
+    orbit_name,
     regime_guide,
     save_figure,
     select_rows,
     unique_slugs,
     working_mask,
 )
+from .exposure import exposure_lines, exposure_summary
 from .noise import (
     NOISY,
     NoiseShare,
@@ -270,6 +273,58 @@ def _s2_line(s2: pd.DataFrame, units: Mapping[str, str]) -> str:
         else:
             pairs.append(f"{na} × {nb} (`{a}` × `{b}`, {fmt_num(v)} ± {fmt_num(c)})")
     return "second order: pairs with S2 CI above 0: " + ", ".join(pairs) + "."
+
+
+#: The summary names this many factors per metric, by ST.
+SUMMARY_FACTORS = 3
+
+
+def _verdict_state(v: SobolVerdict) -> tuple[str, str]:
+    """The verdict cell of a metric and the legend term it uses."""
+    if v.converged:
+        return CONVERGED, CONVERGED
+    if v.converged is False:
+        return NOT_CONVERGED.replace(" X", f" {v.suggested_n}"), NOT_CONVERGED
+    return NO_VERDICT, NO_VERDICT
+
+
+def _top_factors(r: SobolIndices, units: Mapping[str, str]) -> str:
+    t = ranked_by_st(r.table)
+    t = t[np.isfinite(t["ST"].to_numpy(dtype=float))]
+    if t.empty:
+        return NOT_AVAILABLE
+    return ", ".join(f"{short_label_u(f, units)} {fmt_num(clip_index(t.loc[f, 'ST'])[0], 2)}"
+                     for f in t.index[:SUMMARY_FACTORS])
+
+
+def _share_text(frame: pd.DataFrame, column: str) -> str:
+    counts = labels_of(frame, column).value_counts()
+    names = (lambda k: REGIME_NAMES.get(k, k)) if column == "regime" else orbit_name
+    return ", ".join(f"{names(k)} {100 * v / len(frame):.0f} %" for k, v in counts.items())
+
+
+def summary_lines(results: Mapping[str, SobolIndices], verdicts: Mapping[str, SobolVerdict],
+                  frame: pd.DataFrame | None, units: Mapping[str, str], n_rows: int,
+                  n_failed: int) -> list[str]:
+    """The report's first screen: per metric its verdict and top factors, the regime
+    and orbit shares, and the exposure verdict; the details follow it."""
+    rows = [(column_label(m), _verdict_state(verdicts[m])[0], _top_factors(r, units))
+            for m, r in results.items()]
+    lines = ["## Summary", "",
+             f"{n_rows} runs, {n_failed} failed. The details follow this summary: how to "
+             "read the report, the design and its factors, the verdict table, the regime "
+             "map, the exposure section and one section per metric.", "",
+             *md_table(("metric", "verdict", f"most influential factors (ST, top "
+                                             f"{SUMMARY_FACTORS})"), rows)]
+    if frame is not None and not frame.empty:
+        if "regime" in frame.columns:
+            lines += ["", f"Regimes: {_share_text(frame, 'regime')}."
+                      + (f" Orbits: {_share_text(frame, 'orbit')}." if "orbit" in frame.columns
+                         else "")]
+        exposure = exposure_summary(frame)
+        if exposure:
+            lines += ["", *exposure]
+    return [*lines, ""]
 
 
 def reading_guide(has_frame: bool) -> list[str]:
@@ -534,6 +589,7 @@ def write_sobol_report(
     lines = [f"# {title}", ""]
     if description and " ".join(description.split()) not in " ".join(title.split()):
         lines += [" ".join(description.split()), ""]
+    lines += summary_lines(results, verdicts, frame, units, n_rows, n_failed)
     lines += [*reading_guide(frame is not None), ""]
     head = [
         ("study", f"`{study_id}`" if study_id else "—"),
@@ -594,12 +650,7 @@ def write_sobol_report(
         t = t[np.isfinite(t["ST"].to_numpy(dtype=float))]
         lead = (f"{short_label_u(t.index[0], units)} (ST {fmt_num(clip_index(t['ST'].iloc[0])[0])})"
                 if len(t) else NOT_AVAILABLE)
-        if v.converged:
-            state, term = CONVERGED, CONVERGED
-        elif v.converged is False:
-            state, term = NOT_CONVERGED.replace(" X", f" {v.suggested_n}"), NOT_CONVERGED
-        else:
-            state, term = NO_VERDICT, NO_VERDICT
+        state, term = _verdict_state(v)
         used.append(term)
         width = fmt_num(v.max_half_width, 2)
         noise = (noise_cell(noises[m]),) if frame is not None else ()

@@ -14,13 +14,19 @@ from __future__ import annotations
 import logging
 import math
 import os
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
-from ..metrics.exposure import EU_ACTION_VALUE_M_S2, EU_LIMIT_VALUE_M_S2
+from ..metrics.exposure import (
+    EU_ACTION_VALUE_M_S2,
+    EU_LIMIT_VALUE_M_S2,
+    axis_factor_range,
+    laboratory_validation,
+)
 from ..sim.catalogue import known_metrics
 from ..study.distributions import UncertainFactor, sample_uncertain
 from ..study.execute import failure_summary
@@ -57,10 +63,17 @@ from .common import (
     pyplot,
     save_figure,
     slug,
-    title_figure,
+)
+from .exposure import (
+    AXIS_COLUMN,
+    DEFAULT_AXIS_FACTOR,
+    Reading,
+    reading_values,
+    validation_line,
 )
 
-__all__ = ["write_uncertainty_report", "EXPOSURE_METRIC", "THRESHOLDS", "SURROGATE_SAMPLES"]
+__all__ = ["write_uncertainty_report", "EXPOSURE_METRIC", "THRESHOLDS", "SURROGATE_SAMPLES",
+           "ReadingVerdict", "reading_verdicts"]
 
 log = logging.getLogger("hammerstudy")
 
@@ -109,15 +122,16 @@ def _factor_lines(factors: Sequence[UncertainFactor]) -> list[str]:
 
 
 def _ecdf_figure(values: np.ndarray, metric: str, path: Path, conf_level: float,
-                 description: str, study_id: str) -> Path:
+                 study_id: str) -> Path:
     """The empirical CDF of ``values`` with its simultaneous band (DKW), and the EU
-    values on an A(8) axis."""
+    values on an A(8) axis; titled by the metric, the legend below the axes (it covers
+    no curve)."""
     plt = pyplot()
     x = np.sort(values[np.isfinite(values)]) * display_scale(metric)
     n = x.size
     y = np.arange(1, n + 1) / n
     band = dkw_halfwidth(n, conf_level)
-    fig, ax = plt.subplots(figsize=(6.4, 4.2))
+    fig, ax = plt.subplots(figsize=(6.4, 4.6))
     ax.step(x, y, where="post", color="tab:blue", label=f"empirical CDF ({n} rows)")
     ax.fill_between(x, np.clip(y - band, 0, 1), np.clip(y + band, 0, 1), step="post",
                     color="tab:blue", alpha=0.2,
@@ -130,8 +144,12 @@ def _ecdf_figure(values: np.ndarray, metric: str, path: Path, conf_level: float,
     ax.set_ylabel("share of the rows at or below")
     ax.set_ylim(0, 1.02)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8, loc="lower right")
-    title_figure(fig, description, study_id)
+    ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=2,
+              frameon=False)
+    ax.set_title(f"{column_info(metric).name}: distribution over the {n} rows that ran",
+                 fontsize=11, fontweight="bold")
+    fig.text(0.995, 0.002, f"uncertainty study {study_id}", fontsize=7, color="0.45",
+             ha="right", va="bottom")
     return save_figure(fig, path)
 
 
@@ -145,8 +163,7 @@ def _statistics_section(run: UncertaintyRun, metrics: Sequence[str], values: dic
         rows.append([column_label(m), *[_ci(*table.loc[k]) for k in table.index]])
         for k in table.index:
             records.append({"metric": m, "statistic": k, **table.loc[k].to_dict()})
-        _ecdf_figure(values[m], m, root / f"ecdf_{slug(m)}.png", s.conf_level,
-                     run.study_file.description, run.study_id)
+        _ecdf_figure(values[m], m, root / f"ecdf_{slug(m)}.png", s.conf_level, run.study_id)
     lines = ["## Output distributions", "",
              f"Estimate [{100 * s.conf_level:.0f} % percentile-bootstrap interval, "
              f"{s.num_resamples} resamples] over the rows that ran. Empirical CDFs with "
@@ -329,9 +346,78 @@ def _surrogate_section(run: UncertaintyRun, a8: np.ndarray,
                                "rows across the value (CV)", "verdict"], rows), ""]
 
 
-def _verdict_lines(results: dict[str, Exceedance], statistics: pd.DataFrame) -> list[str]:
-    """The answers first: each exceedance probability, and the daily time that keeps
-    95 % of the rows under each EU value (the 5 % quantile of the time to reach it)."""
+@dataclass(frozen=True)
+class ReadingVerdict:
+    """The exceedances and trigger times of one reading of the rows' a_hw
+    (:class:`~hammerstudy.report.exposure.Reading`): ``exceedances`` by EU value name,
+    ``times`` the 5 % quantile of the daily time to reach each value with its interval
+    ``(estimate, low, high)``."""
+
+    label: str
+    exceedances: dict[str, Exceedance]
+    times: dict[str, tuple[float, float, float]]
+
+
+def reading_verdicts(a8: np.ndarray, a8_ci: np.ndarray, times: Mapping[str, np.ndarray],
+                     axis_factor: np.ndarray, *, conf_level: float, num_resamples: int,
+                     seed: int) -> list[ReadingVerdict]:
+    """The verdict of every reading of the rows (one entry per design row, NaN for a
+    failed one): the model and the laboratory-scaled a_hw at the rows' own axis factor,
+    then at each end of the allowed range (1.0, 1.7) unless every row has it already or
+    it gives the same counts. ``times`` maps an EU value name of :data:`THRESHOLDS` to
+    the rows' daily time to reach it; ``axis_factor`` is each row's own."""
+    own = np.where(np.isfinite(axis_factor), axis_factor, DEFAULT_AXIS_FACTOR)
+    model, lab = Reading("model", 1.0), Reading("laboratory-scaled",
+                                                laboratory_validation().a_hw_ratio)
+    out: list[ReadingVerdict] = []
+    for base in (model, lab):
+        first: ReadingVerdict | None = None
+        for reading in (base, *[Reading(base.name, base.scale, k) for k in axis_factor_range()]):
+            if reading.axis_factor is not None and np.allclose(own[np.isfinite(a8)],
+                                                               reading.axis_factor):
+                continue
+            label = (f"{base.name}, the rows' axis factor ({_factors(own, a8)})"
+                     if reading.axis_factor is None else
+                     f"{base.name}, axis factor {reading.axis_factor:.1f}")
+            values = {name: reading_values(a8, times[name], times[name], own, reading)
+                      for name in THRESHOLDS}
+            scaled_a8 = values["action value"][0]
+            scaled_ci = reading_values(a8_ci, a8_ci, a8_ci, own, reading)[0]
+            exceed = {name: exceedance(scaled_a8, scaled_ci, value, conf_level=conf_level)
+                      for name, value in THRESHOLDS.items()}
+            if first is not None and all(exceed[n].exceeding == first.exceedances[n].exceeding
+                                         for n in THRESHOLDS):
+                continue
+            quantiles = {}
+            for name in THRESHOLDS:
+                table = bootstrap_statistics(values[name][1], num_resamples=num_resamples,
+                                             conf_level=conf_level, seed=seed)
+                quantiles[name] = tuple(float(v) for v in table.loc["q05"])
+            verdict = ReadingVerdict(label, exceed, quantiles)
+            first = first or verdict
+            out.append(verdict)
+    return out
+
+
+def _factors(own: np.ndarray, a8: np.ndarray) -> str:
+    values = np.unique(np.round(own[np.isfinite(a8)], 6))
+    if values.size <= 3:
+        return " / ".join(f"{k:.1f}" for k in values)
+    return f"{values.min():.2f} to {values.max():.2f}"
+
+
+def _hours_ci(estimate: float, low: float, high: float) -> str:
+    if not math.isfinite(estimate):
+        return "n/a"
+    return f"{estimate:.3g} h [{low:.3g}, {high:.3g}]"
+
+
+def _verdict_lines(results: dict[str, Exceedance], statistics: pd.DataFrame,
+                   readings: Sequence[ReadingVerdict], frame: pd.DataFrame) -> list[str]:
+    """The answers first: each exceedance probability, the daily time that keeps 95 %
+    of the rows under each EU value (the 5 % quantile of the time to reach it), and the
+    same for every reading (the axis factor's ends, the laboratory-scaled a_hw) with the
+    model's validation error."""
     lines = ["## Verdict", ""]
     for name, e in results.items():
         lines.append(f"* **P(A(8) > {e.threshold:g} m/s², the EU {name}) = "
@@ -346,7 +432,21 @@ def _verdict_lines(results: dict[str, Exceedance], statistics: pd.DataFrame) -> 
         lines.append(f"* At most **{r.estimate:.3g} h** a day [{r.low:.3g}, {r.high:.3g}] on "
                      f"the trigger keeps 95 % of the tools and conditions under the EU "
                      f"{name} (the 5 % quantile of the time to reach it).")
-    return [*lines, ""]
+    ran = frame[frame["status"] != "failed"] if not frame.empty else frame
+    weak = int((ran["regime"] != "working").sum()) if "regime" in ran else 0
+    lines += ["", "What the model cannot say, beside it: the same answers with a_hv = axis "
+              f"factor × a_hw at the ends of the range ISO 5349-1 allows for one axis "
+              f"({' and '.join(f'{k:.1f}' for k in axis_factor_range())}; "
+              "`exposure.axis_factor`, where they differ), and with a_hw scaled by the "
+              "laboratory ratio. " + validation_line()
+              + (f" {weak} of the {len(ran)} rows that ran are not in the working cycle (the "
+                 "tool is not chipping there): they count with their own A(8), the vibration "
+                 "of a tool that does not work." if weak else ""), ""]
+    header = ["reading", *[f"P(A(8) > {v:g} m/s², EU {n}) [CI]" for n, v in THRESHOLDS.items()],
+              *[f"daily time keeping 95 % under the {n} [CI]" for n in THRESHOLDS]]
+    rows = [[r.label, *[_prob(e.p, e.low, e.high) for e in r.exceedances.values()],
+             *[_hours_ci(*r.times[n]) for n in THRESHOLDS]] for r in readings]
+    return [*lines, *md_table(header, rows), ""]
 
 
 def write_uncertainty_report(run: UncertaintyRun) -> Path:
@@ -372,7 +472,11 @@ def write_uncertainty_report(run: UncertaintyRun) -> Path:
               + (f" **Failed runs:** {summary}." if summary else ""), ""]
     stat_lines, statistics = _statistics_section(run, metrics, values, root)
     exceed_lines, results = _exceedance_section(run, a8, a8_ci)
-    lines += _verdict_lines(results, statistics) + _factor_lines(run.factors)
+    readings = reading_verdicts(
+        a8, a8_ci, {name: values[metric] for name, metric in TIME_TO.items()},
+        aligned(frame, n, AXIS_COLUMN), conf_level=s.conf_level,
+        num_resamples=s.num_resamples, seed=s.seed)
+    lines += _verdict_lines(results, statistics, readings, frame) + _factor_lines(run.factors)
     lines += exceed_lines + stat_lines + _label_section(frame, n, s.conf_level)
     rank_lines, ranking = _ranking_section(run, a8, results)
     lines += rank_lines + _surrogate_section(run, a8, results)

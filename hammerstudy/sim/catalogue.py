@@ -91,11 +91,12 @@ _ALL = [
     _m("forearm_acc_rms_m_s2", "forearm r.m.s.", "m/s²", "r.m.s. forearm acceleration"),
     _m("upper_arm_acc_rms_m_s2", "upper arm r.m.s.", "m/s²", "r.m.s. upper-arm acceleration"),
     _m("a8_m_s2", "A(8)", "m/s²",
-       "daily exposure at exposure.daily_hours, ISO 5349-1 Eq. 2 (a_hv = a_hw, one axis)"),
+       "daily exposure at exposure.daily_hours, ISO 5349-1 Eq. 2, of a_hv = "
+       "exposure.axis_factor x a_hw (one modelled axis)"),
     _m("time_to_action_value_h", "time to the EU action value", "h",
-       "daily use after which A(8) reaches 2.5 m/s² (2002/44/EC)"),
+       "daily use after which A(8) reaches 2.5 m/s² (2002/44/EC), at exposure.axis_factor"),
     _m("time_to_limit_value_h", "time to the EU limit value", "h",
-       "daily use after which A(8) reaches 5 m/s² (2002/44/EC)"),
+       "daily use after which A(8) reaches 5 m/s² (2002/44/EC), at exposure.axis_factor"),
     _m("years_to_10pct_blanching", "years to 10 % blanching", "a",
        "group-mean exposure years to 10 % finger blanching, ISO 5349-1 Annex C"),
 ]
