@@ -76,8 +76,8 @@ def _as_output(value):
 def vector_sum(*axes_m_s2):
     """Vibration total value ``a_hv = sqrt(a_hwx² + a_hwy² + a_hwz²)`` [m/s²].
 
-    ISO 5349-1, Eq. (1). hammerstudy models one axis (z_h), for which
-    ``a_hv = a_hwz``.
+    ISO 5349-1, Eq. (1). hammerstudy models one axis (z_h) and estimates a_hv from it
+    with ``exposure.axis_factor`` (:func:`exposure_metrics`).
 
     Parameters
     ----------

@@ -18,9 +18,10 @@ the plot stays readable. ``others="lines"`` or ``"band"`` forces one mode. Rows 
 NaN/inf, are skipped and counted in the report.
 
 The report opens with a "how to read this report" paragraph and has a regimes section
-(share of each regime and orbit) and an exposure section: the share of runs below the
-EU action value, above it and above the limit value per variant, and one verdict line
-(:func:`~hammerstudy.metrics.exposure.exposure_verdict`) per level and variant.
+(share of each regime and orbit) and an exposure section
+(:mod:`hammerstudy.report.exposure`): the share of working runs below the EU action
+value, above it and above the limit value per variant and reading, and one verdict line
+per level and variant.
 ``grid_summary.csv`` holds ``metric, factor, level, variant, n, mean, min, max`` over
 every plotted run of the level, and ``n_working, mean_working`` over its working runs
 (what the lines and the tables show; NaN without one) and ``n_weak``.
@@ -278,8 +279,9 @@ def _reading_guide() -> list[str]:
         "a working run leaves a gap in its line. Pressures are plotted in kPa and lengths "
         "in mm (the tables keep the stored SI values). Failed runs have no metrics; they "
         "are counted in the header and left out. The tables give the plotted values; "
-        "the exposure section compares the daily exposure A(8) with the EU action and limit "
-        "values, one verdict line per level and variant.",
+        "the exposure section compares the daily exposure A(8) of the working runs with "
+        "the EU action and limit values (the model and the laboratory-scaled a_hw, at the "
+        "axis factor and at the ends of its range), one verdict line per level and variant.",
         "",
         regime_guide(),
     ]

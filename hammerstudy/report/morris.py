@@ -129,7 +129,9 @@ def reading_guide(has_frame: bool, levels: int | None) -> list[str]:
     if has_frame:
         text += (" The **regime map** shows which runs did not reach the working cycle and "
                  "which factors decide that; the **exposure** section gives the daily "
-                 "exposure A(8) against the EU action and limit values.")
+                 "exposure A(8) of the working runs against the EU action and limit values, "
+                 "for the model and for a_hw scaled by the laboratory ratio, at the axis "
+                 "factor and at the ends of its range.")
         text += noise_guide("morris")
     return [text, "", regime_guide()] if has_frame else [text]
 

@@ -346,8 +346,9 @@ def reading_guide(has_frame: bool) -> list[str]:
             "factors decide that; the **conditional** indices rank the factors again over the "
             "working runs only (the method is explained in the first conditional section), "
             "so a factor that matters only through regime changes drops there. The "
-            "**exposure** section gives the daily exposure A(8) against the EU action and "
-            "limit values."
+            "**exposure** section gives the daily exposure A(8) of the working runs against "
+            "the EU action and limit values, for the model and for a_hw scaled by the "
+            "laboratory ratio, at the axis factor and at the ends of its range."
         )
         text += noise_guide("sobol")
     return [text, "", regime_guide()] if has_frame else [text]

@@ -209,8 +209,9 @@ def _exceedance_section(run: UncertaintyRun, a8: np.ndarray, a8_ci: np.ndarray
                      _convergence_note(e, per_row, workers)])
     lines = [
         "## Probability of exceeding the EU exposure values", "",
-        "A(8) of each row is its weighted handle r.m.s. at that row's daily exposure "
-        "time (ISO 5349-1 Eq. 2, one measured axis: a_hv = a_hw). The probability is "
+        "A(8) of each row is its weighted handle r.m.s. times its axis factor "
+        "(`exposure.axis_factor`: a_hv = axis factor × a_hw from the one modelled axis) "
+        "at that row's daily exposure time (ISO 5349-1 Eq. 2). The probability is "
         f"over the rows that ran, with its {100 * s.conf_level:.0f} % Wilson interval. "
         "The bounds are over every row of the design, counting as undecided each failed "
         "row and each row whose A(8) lies within its own 95 % half-width of the value "
