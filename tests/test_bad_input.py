@@ -824,3 +824,15 @@ def test_a_length_in_millimetres_gets_its_unit_range_and_meaning(override, line)
     with pytest.raises(ValueError) as info:
         hs.default_case([override])
     assert str(info.value) == line
+
+
+@pytest.mark.parametrize(("value", "unit", "high", "hinted"), [
+    (0.999, "m", 10.0, False), (1.0, "m", 10.0, True),           # each side of 1 m
+    (1.0e4, "m", 10.0, True), (1.0e4 + 1, "m", 10.0, False),     # in mm it must be allowed
+    (0.00999, "m^2", 1.0, False), (0.01, "m^2", 1.0, True),      # each side of 0.01 m²
+    (5.0, "kg", 100.0, False),                                   # not a length
+])
+def test_the_millimetre_hint_on_each_side_of_its_thresholds(value, unit, high, hinted):
+    from hammerstudy.models.validation import unit_hint
+
+    assert bool(unit_hint("tool.x", value, unit, high)) is hinted
