@@ -310,3 +310,11 @@ def test_uncertainty_readings_skip_an_end_every_row_has():
                                                 conf_level=0.95, num_resamples=20, seed=1)]
     assert not any("axis factor 1.7" in lab for lab in labels)
     assert any("axis factor 1.0" in lab for lab in labels)
+
+
+def test_an_axis_factor_between_the_ends_is_written_as_set():
+    """1.35 is not rounded to 1.4 beside the value it produced (and the ends are both
+    given where they differ)."""
+    text = "\n".join(verdict_lines(_record(3.0, k=1.35)))
+    assert "a_hv = 1.35 × a_hw" in text and "model, axis factor 1.35" in text
+    assert verdict_text(2.0, 1.0, 1.0, 4.0, 1.35).startswith("A(8) at 4 h, axis factor 1.35:")

@@ -66,7 +66,7 @@ __all__ = [
     "EXPOSURE_CLASSES", "NOT_CHIPPING", "Reading", "reading_values", "reading_frame",
     "axis_factor_note", "validation_line", "not_chipping_text", "verdict_text",
     "verdict_lines", "verdict_cell", "exposure_rows", "exposure_lines", "line_with_lab",
-    "exposure_summary", "wrap",
+    "exposure_summary", "wrap", "fmt_factor", "factors_text",
 ]
 
 #: The class of a row that is not in the working cycle: it has no exposure verdict.
@@ -128,6 +128,22 @@ def _hours(value: float) -> str:
     return f"{value:.1f} h"
 
 
+def fmt_factor(k: float) -> str:
+    """An axis factor with one decimal at least and two at most: ``1.0``, ``1.35``."""
+    text = f"{float(k):.2f}"
+    return text[:-1] if text.endswith("0") else text
+
+
+def factors_text(values: Any) -> str:
+    """The axis factors of some rows: ``"1.0"``, ``"1.0 / 1.7"``, or their range
+    ``"1.0 to 1.7"`` when there are more than three."""
+    distinct = np.unique(np.round(np.asarray(values, dtype=float), 6))
+    distinct = distinct[np.isfinite(distinct)]
+    if distinct.size <= 3:
+        return " / ".join(fmt_factor(k) for k in distinct)
+    return f"{fmt_factor(distinct.min())} to {fmt_factor(distinct.max())}"
+
+
 def _percent(x: float) -> str:
     return f"{100 * x:+.0f} %".replace("-", "−")
 
@@ -136,8 +152,8 @@ def axis_factor_note(axis_factor: float) -> str:
     """``"a_hv = 1.0 × a_hw (exposure.axis_factor; ISO 5349-1: 1.0 to 1.7 from the one
     modelled axis)"``."""
     low, high = _ends()
-    return (f"a_hv = {axis_factor:.1f} × a_hw (exposure.axis_factor; ISO 5349-1: "
-            f"{low:.1f} to {high:.1f} from the one modelled axis)")
+    return (f"a_hv = {fmt_factor(axis_factor)} × a_hw (exposure.axis_factor; ISO 5349-1: "
+            f"{fmt_factor(low)} to {fmt_factor(high)} from the one modelled axis)")
 
 
 def validation_line() -> str:
@@ -177,7 +193,7 @@ def verdict_text(a8: float, t_action: float, t_limit: float, hours: float,
                  f"after {_hours(t_action)}, limit after {_hours(t_limit)}")
     else:
         where = f"below the EU action value; action value reached after {_hours(t_action)}"
-    return f"A(8) at {hours:g} h, axis factor {axis_factor:.1f}: {a8:.2f} m/s² — {where}"
+    return f"A(8) at {hours:g} h, axis factor {fmt_factor(axis_factor)}: {a8:.2f} m/s² — {where}"
 
 
 def _row_values(record: Mapping) -> tuple[float, float, float, float, float]:
@@ -217,15 +233,15 @@ def verdict_lines(record: Mapping, *, indent: str = "  ") -> list[str]:
     for base in _model_and_lab():
         values = reading_values(a8, t_action, t_limit, k, base)
         own = exposure_class(values[0])
-        rows.append((f"{base.name}, axis factor {k:.1f}", values))
+        rows.append((f"{base.name}, axis factor {fmt_factor(k)}", values))
         for end in _ends():
             if math.isclose(end, k):
                 continue
             at = reading_values(a8, t_action, t_limit, k, Reading(base.name, base.scale, end))
             if exposure_class(at[0]) == own:
-                same_note.append(f"{base.name} at axis factor {end:.1f}")
+                same_note.append(f"{base.name} at axis factor {fmt_factor(end)}")
             else:
-                rows.append((f"{base.name}, axis factor {end:.1f}", at))
+                rows.append((f"{base.name}, axis factor {fmt_factor(end)}", at))
     width = max(len(r[0]) for r in rows)
     lines = [*wrap(f"Exposure at {hours:g} h a day (exposure.daily_hours), "
                    f"{axis_factor_note(k)}:", ""),
@@ -279,7 +295,7 @@ def _cell(a8: float, t_action: float, t_limit: float, hours: float, k: float) ->
             at = reading_values(a8, t_action, t_limit, k, Reading(base.name, base.scale, end))
             verdict = exposure_class(at[0])
             if verdict != own:
-                parts.append(f"{base.name} at axis factor {end:.1f}: {at[0]:.2f} m/s², "
+                parts.append(f"{base.name} at axis factor {fmt_factor(end)}: {at[0]:.2f} m/s², "
                              f"{verdict}")
     return "; ".join(parts)
 
@@ -349,8 +365,7 @@ def reading_frame(ex: pd.DataFrame, reading: Reading) -> pd.DataFrame:
 
 
 def _factors_text(ex: pd.DataFrame) -> str:
-    factors = sorted(set(ex["axis_factor"].round(6)))
-    return " / ".join(f"{k:.1f}" for k in factors)
+    return factors_text(ex["axis_factor"])
 
 
 def exposure_lines(
@@ -376,16 +391,17 @@ def exposure_lines(
     hours = sorted(set(ex["hours"].round(6)))
     at = " / ".join(f"{h:g} h" for h in hours)
     lines = ["", heading, ""]
+    low, high = (fmt_factor(k) for k in _ends())
     lines.append(
-        f"A(8) = a_hv √(T / 8 h) at the daily use T = exposure.daily_hours = {at} (ISO 5349-1 "
-        f"Eq. 2), a_hv = axis factor × a_hw with the rows' axis factor {_factors_text(ex)} "
-        f"(`exposure.axis_factor`; ISO 5349-1 allows {_ends()[0]:.1f} to {_ends()[1]:.1f} "
-        f"from the one modelled axis: the shares at the ends are given where they "
-        f"differ), against the EU action value {EU_ACTION_VALUE_M_S2:g} m/s² and limit "
-        f"value {EU_LIMIT_VALUE_M_S2:g} m/s² (2002/44/EC). Only runs in the working cycle "
-        "have a verdict: a run in another regime is the tool not chipping, counted under "
-        "*not chipping* and left out of the A(8) columns and the shares. Failed runs have "
-        "no exposure and are left out.")
+        f"A(8) = a_hv √(T / 8 h) at the daily use T = exposure.daily_hours = {at} (ISO "
+        f"5349-1 Eq. 2), a_hv = axis factor × a_hw with the rows' axis factor "
+        f"{_factors_text(ex)} (`exposure.axis_factor`; ISO 5349-1 allows {low} to {high} "
+        "from the one modelled axis: the shares at the ends are given where they differ), "
+        f"against the EU action value {EU_ACTION_VALUE_M_S2:g} m/s² and limit value "
+        f"{EU_LIMIT_VALUE_M_S2:g} m/s² (2002/44/EC). Only runs in the working cycle have a "
+        "verdict: a run in another regime is the tool not chipping, counted under *not "
+        "chipping* and left out of the A(8) columns and the shares. Failed runs have no "
+        "exposure and are left out.")
     lines += ["", validation_line()]
     model, lab = _model_and_lab()
     table, verdicts = [], []
@@ -411,7 +427,7 @@ def exposure_lines(
                         or at["verdict"].value_counts().to_dict()
                         == own["verdict"].value_counts().to_dict()):
                     continue
-                shown.append((f"{base.name}, axis factor {end:.1f}", at))
+                shown.append((f"{base.name}, axis factor {fmt_factor(end)}", at))
         for label, r in shown:
             order = r.sort_values("a8", kind="stable")
             median_a8 = order["a8"].iloc[(len(order) - 1) // 2]
@@ -466,7 +482,7 @@ def exposure_summary(frame: pd.DataFrame) -> list[str]:
         if reading.axis_factor is not None and np.allclose(working["axis_factor"], high):
             continue
         r = reading_frame(ex, reading)
-        k = _factors_text(working) if reading.axis_factor is None else f"{high:.1f}"
+        k = _factors_text(working) if reading.axis_factor is None else fmt_factor(high)
         rows.append((f"{reading.name}, axis factor {k}",
                      *[f"{100 * (r['verdict'] == c).mean():.0f} %"
                        for c in reversed(EXPOSURE_CLASSES)]))

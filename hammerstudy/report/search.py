@@ -20,7 +20,7 @@ from ..sim.catalogue import axis_label, metric_info
 from ..study.search import SearchRun, pareto_front, safe_url
 from ..study.store import REPORTS_DIR
 from .common import column_label, fmt_g, fmt_pm, md_table, pyplot, save_figure, short_description
-from .exposure import validation_line, verdict_cell
+from .exposure import fmt_factor, validation_line, verdict_cell
 
 __all__ = ["write_search_report", "VERIFY_TOLERANCE", "VERIFY_OVERRIDES", "rerun_agrees",
            "within_noise_of", "constraint_margins", "hypervolume_2d", "hypervolume_history",
@@ -243,7 +243,7 @@ def _exposure_limits(ax, run: SearchRun, axes_metrics: tuple[str, str]) -> None:
                 line = ax.axvline if axis == "x" else ax.axhline
                 line(at, color="tab:orange", linestyle=style, linewidth=1.2,
                      label=f"{name} (A(8) {value:g} m/s²" + (
-                         f" at {hours:g} h/day, axis factor {factor:.1f})"
+                         f" at {hours:g} h/day, axis factor {fmt_factor(factor)})"
                          if metric != "a8_m_s2" else ")"))
 
 

@@ -25,7 +25,7 @@ from ..sim.case import Case
 from ..sim.catalogue import metric_info
 from ..sim.run import SimulationResult
 from .common import VARIANT_NAMES, display_unit, finite, fmt_g, fmt_pm
-from .exposure import AXIS_COLUMN, HOURS_COLUMN, verdict_lines, wrap
+from .exposure import AXIS_COLUMN, HOURS_COLUMN, fmt_factor, verdict_lines, wrap
 
 __all__ = ["METRIC_GROUPS", "QUIET_METRICS", "steady_state_line", "what_ran_lines",
            "metric_lines", "single_run_text"]
@@ -113,7 +113,7 @@ def what_ran_lines(case: Case, choices: Mapping[str, str], overrides: Sequence[s
         ("solver", f"{_option('solver', choices, s.method)}: sim.rtol={s.rtol:g}, "
                    f"sim.steady={s.steady}"),
         ("exposure", f"{ex.daily_hours:g} h a day (exposure.daily_hours), axis factor "
-                     f"{ex.axis_factor:.1f} (exposure.axis_factor)"),
+                     f"{fmt_factor(ex.axis_factor)} (exposure.axis_factor)"),
         ("beyond the thesis", "; ".join(beyond) if beyond else "none (the thesis's model)"),
         ("overrides", " ".join(overrides) if overrides else "none"),
     ]

@@ -68,6 +68,8 @@ from .exposure import (
     AXIS_COLUMN,
     DEFAULT_AXIS_FACTOR,
     Reading,
+    factors_text,
+    fmt_factor,
     reading_values,
     validation_line,
 )
@@ -379,7 +381,7 @@ def reading_verdicts(a8: np.ndarray, a8_ci: np.ndarray, times: Mapping[str, np.n
                 continue
             label = (f"{base.name}, the rows' axis factor ({_factors(own, a8)})"
                      if reading.axis_factor is None else
-                     f"{base.name}, axis factor {reading.axis_factor:.1f}")
+                     f"{base.name}, axis factor {fmt_factor(reading.axis_factor)}")
             values = {name: reading_values(a8, times[name], times[name], own, reading)
                       for name in THRESHOLDS}
             scaled_a8 = values["action value"][0]
@@ -401,10 +403,7 @@ def reading_verdicts(a8: np.ndarray, a8_ci: np.ndarray, times: Mapping[str, np.n
 
 
 def _factors(own: np.ndarray, a8: np.ndarray) -> str:
-    values = np.unique(np.round(own[np.isfinite(a8)], 6))
-    if values.size <= 3:
-        return " / ".join(f"{k:.1f}" for k in values)
-    return f"{values.min():.2f} to {values.max():.2f}"
+    return factors_text(own[np.isfinite(a8)])
 
 
 def _hours_ci(estimate: float, low: float, high: float) -> str:
@@ -437,7 +436,7 @@ def _verdict_lines(results: dict[str, Exceedance], statistics: pd.DataFrame,
     weak = int((ran["regime"] != "working").sum()) if "regime" in ran else 0
     lines += ["", "What the model cannot say, beside it: the same answers with a_hv = axis "
               f"factor × a_hw at the ends of the range ISO 5349-1 allows for one axis "
-              f"({' and '.join(f'{k:.1f}' for k in axis_factor_range())}; "
+              f"({' and '.join(fmt_factor(k) for k in axis_factor_range())}; "
               "`exposure.axis_factor`, where they differ), and with a_hw scaled by the "
               "laboratory ratio. " + validation_line()
               + (f" {weak} of the {len(ran)} rows that ran are not in the working cycle (the "
