@@ -63,7 +63,8 @@ from .common import (
 )
 
 __all__ = [
-    "EXPOSURE_CLASSES", "NOT_CHIPPING", "Reading", "reading_values", "reading_frame",
+    "EXPOSURE_CLASSES", "NOT_CHIPPING", "Reading", "model_and_lab", "reading_values",
+    "reading_frame",
     "axis_factor_note", "validation_line", "not_chipping_text", "verdict_text",
     "verdict_lines", "verdict_cell", "exposure_rows", "exposure_lines", "line_with_lab",
     "exposure_summary", "wrap", "fmt_factor", "factors_text",
@@ -90,7 +91,7 @@ class Reading:
     axis_factor: float | None = None
 
 
-def _model_and_lab() -> tuple[Reading, Reading]:
+def model_and_lab() -> tuple[Reading, Reading]:
     """The model's a_hw, and a_hw times the laboratory ratio (thesis Table 4.5)."""
     return Reading("model", 1.0), Reading("laboratory-scaled", laboratory_validation().a_hw_ratio)
 
@@ -230,7 +231,7 @@ def verdict_lines(record: Mapping, *, indent: str = "  ") -> list[str]:
         return ["Exposure: no verdict (the run has no A(8))."]
     rows = []
     same_note = []
-    for base in _model_and_lab():
+    for base in model_and_lab():
         values = reading_values(a8, t_action, t_limit, k, base)
         own = exposure_class(values[0])
         rows.append((f"{base.name}, axis factor {fmt_factor(k)}", values))
@@ -282,7 +283,7 @@ def verdict_cell(record: Mapping) -> str:
 
 
 def _cell(a8: float, t_action: float, t_limit: float, hours: float, k: float) -> str:
-    model, lab = _model_and_lab()
+    model, lab = model_and_lab()
     parts = [verdict_text(a8, t_action, t_limit, hours, k)]
     for base in (model, lab):
         own = exposure_class(reading_values(a8, t_action, t_limit, k, base)[0])
@@ -403,7 +404,7 @@ def exposure_lines(
         "chipping* and left out of the A(8) columns and the shares. Failed runs have no "
         "exposure and are left out.")
     lines += ["", validation_line()]
-    model, lab = _model_and_lab()
+    model, lab = model_and_lab()
     table, verdicts = [], []
     for name, mask in groups:
         idx = [i for i in ex.index if bool(mask.get(i, False))]
@@ -474,7 +475,7 @@ def exposure_summary(frame: pd.DataFrame) -> list[str]:
     if working.empty:
         return [f"Exposure: no run is in the working cycle ({_regime_counts(ex)}), so there "
                 "is no exposure verdict."]
-    model, lab = _model_and_lab()
+    model, lab = model_and_lab()
     high = _ends()[1]
     rows = []
     for reading in (model, lab, Reading(model.name, model.scale, high),

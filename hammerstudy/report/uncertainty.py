@@ -25,7 +25,6 @@ from ..metrics.exposure import (
     EU_ACTION_VALUE_M_S2,
     EU_LIMIT_VALUE_M_S2,
     axis_factor_range,
-    laboratory_validation,
 )
 from ..sim.catalogue import known_metrics
 from ..study.distributions import UncertainFactor, sample_uncertain
@@ -70,6 +69,7 @@ from .exposure import (
     Reading,
     factors_text,
     fmt_factor,
+    model_and_lab,
     reading_values,
     validation_line,
 )
@@ -370,10 +370,8 @@ def reading_verdicts(a8: np.ndarray, a8_ci: np.ndarray, times: Mapping[str, np.n
     it gives the same counts. ``times`` maps an EU value name of :data:`THRESHOLDS` to
     the rows' daily time to reach it; ``axis_factor`` is each row's own."""
     own = np.where(np.isfinite(axis_factor), axis_factor, DEFAULT_AXIS_FACTOR)
-    model, lab = Reading("model", 1.0), Reading("laboratory-scaled",
-                                                laboratory_validation().a_hw_ratio)
     out: list[ReadingVerdict] = []
-    for base in (model, lab):
+    for base in model_and_lab():
         first: ReadingVerdict | None = None
         for reading in (base, *[Reading(base.name, base.scale, k) for k in axis_factor_range()]):
             if reading.axis_factor is not None and np.allclose(own[np.isfinite(a8)],
