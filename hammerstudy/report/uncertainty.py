@@ -366,13 +366,13 @@ def reading_verdicts(a8: np.ndarray, a8_ci: np.ndarray, times: Mapping[str, np.n
                      seed: int) -> list[ReadingVerdict]:
     """The verdict of every reading of the rows (one entry per design row, NaN for a
     failed one): the model and the laboratory-scaled a_hw at the rows' own axis factor,
-    then at each end of the allowed range (1.0, 1.7) unless every row has it already or
-    it gives the same counts. ``times`` maps an EU value name of :data:`THRESHOLDS` to
-    the rows' daily time to reach it; ``axis_factor`` is each row's own."""
+    then at each end of the allowed range (1.0, 1.7) unless every row has it already
+    (the trigger times differ at every factor, so the ends are always given). ``times``
+    maps an EU value name of :data:`THRESHOLDS` to the rows' daily time to reach it;
+    ``axis_factor`` is each row's own."""
     own = np.where(np.isfinite(axis_factor), axis_factor, DEFAULT_AXIS_FACTOR)
     out: list[ReadingVerdict] = []
     for base in model_and_lab():
-        first: ReadingVerdict | None = None
         for reading in (base, *[Reading(base.name, base.scale, k) for k in axis_factor_range()]):
             if reading.axis_factor is not None and np.allclose(own[np.isfinite(a8)],
                                                                reading.axis_factor):
@@ -386,17 +386,12 @@ def reading_verdicts(a8: np.ndarray, a8_ci: np.ndarray, times: Mapping[str, np.n
             scaled_ci = reading_values(a8_ci, a8_ci, a8_ci, own, reading)[0]
             exceed = {name: exceedance(scaled_a8, scaled_ci, value, conf_level=conf_level)
                       for name, value in THRESHOLDS.items()}
-            if first is not None and all(exceed[n].exceeding == first.exceedances[n].exceeding
-                                         for n in THRESHOLDS):
-                continue
             quantiles = {}
             for name in THRESHOLDS:
                 table = bootstrap_statistics(values[name][1], num_resamples=num_resamples,
                                              conf_level=conf_level, seed=seed)
                 quantiles[name] = tuple(float(v) for v in table.loc["q05"])
-            verdict = ReadingVerdict(label, exceed, quantiles)
-            first = first or verdict
-            out.append(verdict)
+            out.append(ReadingVerdict(label, exceed, quantiles))
     return out
 
 
@@ -435,8 +430,8 @@ def _verdict_lines(results: dict[str, Exceedance], statistics: pd.DataFrame,
     lines += ["", "What the model cannot say, beside it: the same answers with a_hv = axis "
               f"factor × a_hw at the ends of the range ISO 5349-1 allows for one axis "
               f"({' and '.join(fmt_factor(k) for k in axis_factor_range())}; "
-              "`exposure.axis_factor`, where they differ), and with a_hw scaled by the "
-              "laboratory ratio. " + validation_line()
+              "`exposure.axis_factor`; an end every row has is left out), and with a_hw "
+              "scaled by the laboratory ratio. " + validation_line()
               + (f" {weak} of the {len(ran)} rows that ran are not in the working cycle (the "
                  "tool is not chipping there): they count with their own A(8), the vibration "
                  "of a tool that does not work." if weak else ""), ""]
