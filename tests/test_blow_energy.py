@@ -19,8 +19,8 @@ import hammerstudy as hs
 
 
 @pytest.mark.parametrize("overrides", [[], ["tool.mass_striker_kg=0.18"],
-                                       ["tool.speed_bpm=1500"]],
-                         ids=["nominal", "light-striker", "1500bpm"])
+                                       ["tool.speed_bpm=1600"]],
+                         ids=["nominal", "light-striker", "1600bpm"])
 def test_blow_energy_and_impact_power_match_the_series(overrides):
     result = hs.simulate(overrides)
     case = hs.default_case(overrides)

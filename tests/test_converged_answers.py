@@ -1,5 +1,5 @@
-"""Answers that do not depend on the solver: a unique sealed state with the seal leak,
-``neutral`` without it, chaotic rows measured as long-run means with honest confidence
+"""Answers that do not depend on the solver: a unique sealed state with a seal leak,
+chaotic rows measured as long-run means with honest confidence
 intervals, after a stationarity test (docs/model.md, "Measuring a motion").
 
 Independent values: a second, longer measurement of the same chaotic motion (its mean
@@ -23,13 +23,15 @@ from hammerstudy.sim.revolutions import AVERAGED_METRICS, PEAK_METRICS
 from hammerstudy.sim.run import _integrator
 
 #: A chaotic point of the Chapter-4 design space (design_sensitivity, seeded sample),
-#: working regime with some sealed and two-blow revolutions, at the default leak.
+#: working regime with some sealed and two-blow revolutions, with a seal leak of
+#: 3e-7 m² (where it was chosen; the leak-free chamber there moves on a torus).
 CHAOTIC = (
     "tool.orifice_diameter_m=0.00513196", "tool.mass_body_kg=3.3285",
     "tool.mass_striker_kg=0.212232", "tool.mass_bolt_kg=0.189199",
     "tool.mass_bit_kg=0.500862", "workpiece.elastic_stiffness_n_per_m=1.13426e+07",
     "workpiece.plastic_stiffness_n_per_m=790226",
     "workpiece.plastic_damping_ns_per_m=2133.99", "tool.speed_bpm=2119.12",
+    "tool.leak_area_m2=3e-7",
 )
 THREE_STARTS = "sim.starts=[static,spin_up,continuation]"
 #: Table 4.13's slowest blow rate: the chamber seals.
@@ -45,33 +47,22 @@ def _run(*overrides: str):
 
 # ------------------------------------------------------------- the sealed state
 @pytest.mark.slow
-def test_the_seal_leak_makes_the_sealed_orbit_unique_from_every_start_and_tolerance():
-    """With the default leak, 1300 bpm seals; the three starts reach one orbit, and the
-    orbit at rtol 1e-8 (orbit tolerance 1e-5) gives the same metrics within 0.2 %."""
-    loose = _run(*SLOW, THREE_STARTS)
+def test_a_seal_leak_makes_the_sealed_orbit_unique_from_every_start_and_tolerance():
+    """With a seal leak of 3e-7 m², 1300 bpm seals; the three starts reach one orbit, and
+    the orbit at rtol 1e-8 (orbit tolerance 1e-5) gives the same metrics within 0.2 %.
+    (The leak-free default's sealed state: tests/test_sealed_state.py.)"""
+    leak = "tool.leak_area_m2=3e-7"
+    loose = _run(*SLOW, leak, THREE_STARTS)
     assert loose.metrics["attractor_count"] == 1.0
     assert {s["regime"] for s in loose.starts} == {"sealed"}
     assert {s["orbit"] for s in loose.starts} == {"periodic"}
-    tight = _run(*SLOW, THREE_STARTS, "sim.rtol=1e-8", "sim.orbit_tolerance=1e-5")
+    tight = _run(*SLOW, leak, THREE_STARTS, "sim.rtol=1e-8", "sim.orbit_tolerance=1e-5")
     assert tight.metrics["attractor_count"] == 1.0
     assert tight.orbit == "periodic" and tight.period_revs == loose.period_revs
     for metric in ("handle_acc_hw_rms_m_s2", "cutting_force_peak_n", "p_uc_max_pa",
                    "chamber_air_mass_mg"):
         assert tight.metrics[metric] == pytest.approx(loose.metrics[metric], rel=2e-3), \
             metric
-
-
-@pytest.mark.slow
-def test_a_leak_free_sealed_orbit_is_neutral():
-    """tool.leak_area_m2=0 is the thesis's chamber: its sealed orbits keep whatever air
-    the start trapped, so each is labelled neutral, and the starts' trapped masses
-    differ (a family, not an attractor)."""
-    result = _run(*SLOW, "tool.leak_area_m2=0", THREE_STARTS)
-    assert {s["orbit"] for s in result.starts} == {"neutral"}
-    assert result.orbit == "neutral" and "family" in result.info["note"]
-    masses = [hs.simulate([*SLOW, "tool.leak_area_m2=0", f"sim.starts=[{s}]"])
-              .metrics["chamber_air_mass_mg"] for s in ("static", "spin_up")]
-    assert abs(masses[0] / masses[1] - 1.0) > 1e-3
 
 
 # ------------------------------------------------------------- periodic rows
@@ -200,7 +191,7 @@ def test_the_chapter4_report_shows_each_attractor_beside_the_thesis():
 
 @pytest.mark.parametrize("overrides", [
     ("tool.speed_bpm=1600",),                      # periodic, period 1
-    ("tool.leak_area_m2=0",),                      # periodic, period 4 (modulated blows)
+    (),                                            # periodic, period 4 (modulated blows)
     SLOW,                                          # sealed, period 3
     CHAOTIC,                                       # chaotic
 ], ids=["period-1", "period-4", "sealed-period-3", "chaotic"])

@@ -53,9 +53,13 @@ DIAGNOSTICS = {
 }
 
 
-#: The thesis's model: its chamber has no seal leak (our default has one, docs/model.md
-#: "The seal leak"), so the comparisons with its values use its leak-free chamber.
-THESIS = ["tool.leak_area_m2=0"]
+#: The thesis's model is the default: its chamber has no seal leak (docs/model.md, "The
+#: seal leak"), so the comparisons with its values run the defaults as they are.
+THESIS: list[str] = []
+
+
+def test_the_default_is_the_thesis_leak_free_chamber():
+    assert hs.default_case().tool.leak_area_m2 == 0.0
 
 
 @pytest.fixture(scope="module")
@@ -294,25 +298,27 @@ def test_non_physical_state_stops_early_with_a_reason():
 
 # ---------------------------------------------------------------------------- regimes
 REGIME_CASE = (
-    *THESIS,  # leak-free: with the default leak the chamber's trapped air relaxes
     "tool.spring_rate_n_per_m=4000",
     "tool.bushing_length_m=0.036",
     "tool.mass_body_kg=5.4375",
 )  # body mass x1.25
 
 
-def test_case_seals_from_rest_but_works_under_continuation():
-    """docs/model.md, "Regimes and history": from rest the chamber seals around trapped
-    air (weak blows); continuing from the settled nominal cycle reaches the working
-    cycle. Both are stable periodic orbits: two attractors."""
+def test_a_sealed_start_that_the_leak_drift_opens_ends_in_the_working_cycle():
+    """docs/model.md, "Starts and attractors": from rest the chamber seals around the air
+    it held; the leak balance drifts that air until the orifices open, and the run ends
+    in the working cycle that the continuation start reaches directly: one attractor
+    (before the selection, the sealed member and the working cycle were two)."""
     both = _cached((*REGIME_CASE, "sim.starts=[static,continuation]"))
-    assert both.metrics["attractor_count"] == 2.0
+    assert both.metrics["attractor_count"] == 1.0
     from_rest, continued = both.starts
-    assert from_rest["start"] == "static" and from_rest["regime"] == "sealed"
-    assert from_rest["orbit"] == "neutral"  # leak-free: one of a sealed family
-    assert both.metrics["orifice_open_max"] == 0.0  # the first start's metrics
+    assert from_rest["start"] == "static" and from_rest["regime"] == "working"
+    assert "orifices opened" in from_rest["note"]
     assert continued["start"] == "continuation" and continued["regime"] == "working"
-    assert continued["orbit"] == "periodic" and continued["period_revs"] == 1
+    assert continued["orbit"] == from_rest["orbit"] == "periodic"
+    assert continued["period_revs"] == from_rest["period_revs"] == 1
+    assert from_rest["handle_acc_hw_rms_m_s2"] == pytest.approx(
+        continued["handle_acc_hw_rms_m_s2"], rel=1e-3)
 
 
 def test_start_strategy_is_recorded(nominal):

@@ -159,8 +159,8 @@ def test_nominal_orbit_against_a_long_poincare_sequence():
     in the kernel's scaled norm; a continuous run of 240 revolutions from the static
     start passes through the same sections, and its approach to them decays at the
     largest Floquet multiplier per period."""
-    # the thesis's leak-free chamber: the seal leak makes the nominal orbit period 1
-    case = hs.default_case(["tool.leak_area_m2=0", "sim.rtol=1e-10",
+    # the thesis's leak-free chamber (a seal leak of 3e-7 m² makes it period 1)
+    case = hs.default_case(["sim.rtol=1e-10",
                             "sim.orbit_tolerance=1e-8"])
     result = hs.simulate_case(case)
     assert result.orbit == "periodic" and result.period_revs == 4
@@ -207,9 +207,9 @@ THREE_STARTS = "sim.starts=[static,continuation,spin_up]"
 
 
 def test_seal_leak_makes_the_sealed_orbit_unique():
-    """With the seal leak the trapped air mass is set by the leak, not by the history:
+    """With a seal leak the trapped air mass is set by the leak, not by the history:
     three starts reach the same sealed orbit. Without it (the thesis's chamber), the
-    sealed orbit at 1300 bpm keeps whatever air each start trapped."""
+    selection picks the member that a vanishing leak would: the starts agree too."""
     leaky = hs.simulate([*HARD_POINT, "tool.leak_area_m2=5e-7", THREE_STARTS])
     assert leaky.metrics["attractor_count"] == 1.0
     assert {s["regime"] for s in leaky.starts} == {"sealed"}
@@ -221,15 +221,15 @@ def test_seal_leak_makes_the_sealed_orbit_unique():
               for s in ("static", "spin_up")]
     assert all(r.regime == "sealed" for r in sealed)
     trapped = [r.metrics["chamber_air_mass_mg"] for r in sealed]
-    assert abs(trapped[0] / trapped[1] - 1.0) > 0.01
+    assert trapped[0] == pytest.approx(trapped[1], rel=1e-3)
 
 
-def test_the_hard_point_is_bistable():
-    """In the leak-free chamber, from rest it seals; from the settled nominal cycle it
-    works: two attractors. (The default seal leak lets the sealed chamber's air out.)"""
-    both = hs.simulate([*HARD_POINT, "tool.leak_area_m2=0", "sim.starts=[static,continuation]"])
-    assert both.metrics["attractor_count"] == 2.0
-    assert [s["regime"] for s in both.starts] == ["sealed", "working"]
+def test_the_hard_point_is_one_attractor_once_the_leak_drift_is_followed():
+    """In the leak-free chamber, from rest it seals; the leak balance drifts the trapped
+    air until the orifices open, so both starts end in the working cycle."""
+    both = hs.simulate([*HARD_POINT, "sim.starts=[static,continuation]"])
+    assert both.metrics["attractor_count"] == 1.0
+    assert [s["regime"] for s in both.starts] == ["working", "working"]
 
 
 def test_window_mode_keeps_the_fixed_window():
@@ -252,7 +252,7 @@ def test_a_shooting_iterate_that_diverges_fails_the_attempt_not_the_run():
 
     sections = np.linspace(1.0, 2.0, 40).reshape(20, 2)
     settings = SimpleNamespace(orbit_tolerance=1e-3)
-    note, found = orbit._shoot(SimpleNamespace(advance=advance), sections, 2, settings,
+    note, _shot, found = orbit._shoot(SimpleNamespace(advance=advance), sections, 2, settings,
                                np.ones(2))
     assert found is None and "left the physical states" in note
 
@@ -267,7 +267,7 @@ def test_periodic_orbit_is_the_orbit_whatever_sim_steady_says():
     import hammerstudy as hs
 
     # the thesis's leak-free chamber: its nominal orbit is period 4 (the golden file)
-    result = hs.periodic_orbit(["tool.leak_area_m2=0", "sim.steady=window"])
+    result = hs.periodic_orbit(["sim.steady=window"])
     assert (result.orbit, result.regime, result.period_revs) == ("periodic", "working", 4)
     assert result.stable and result.floquet_multipliers.size
     assert result.residual <= 1e-3

@@ -45,8 +45,8 @@ ONE_DOF = "reynolds_soedel_1dof"
 
 @pytest.fixture(scope="module")
 def table():
-    # the thesis's leak-free chamber (our default has a seal leak: docs/model.md)
-    return chapter4_comparison(n_jobs=2, extra=("tool.leak_area_m2=0",))
+    # the defaults: the thesis's leak-free chamber
+    return chapter4_comparison(n_jobs=2)
 
 
 def _rows(table, tables):

@@ -113,7 +113,7 @@ def _swap(x: np.ndarray, drift: float) -> np.ndarray:
 
 class _SwapIntegrator:
     """The interface of ``hammerstudy.sim.integrate.Integrator`` that
-    ``orbit._measure_orbit`` uses, over :func:`_swap`."""
+    ``orbit.measure_orbit`` uses, over :func:`_swap`."""
 
     per_rev = PER_REV
     revolution_s = 0.01
@@ -176,7 +176,7 @@ def test_minimal_period_keeps_a_true_period_4():
 
 
 def _measure(integrator, k, monkeypatch):
-    """``orbit._measure_orbit`` (the measured period and its recheck) on the synthetic
+    """``orbit.measure_orbit`` (the measured period and its recheck) on the synthetic
     map. Where the measurement reduces each revolution to metrics
     (``measured_revolutions``, which needs a real case), it is replaced by the plain
     sampled span: the period and residual logic stays the module's own."""
@@ -189,8 +189,8 @@ def _measure(integrator, k, monkeypatch):
 
         monkeypatch.setattr(orbit, "measured_revolutions", measured)
     settings = SimpleNamespace(orbit_tolerance=TOL)
-    return orbit._measure_orbit(integrator, np.array([0.0, 0.01]), k,
-                                np.array([0.5 + 0j]), settings, "test", [])
+    return orbit.measure_orbit(integrator, np.array([0.0, 0.01]), k,
+                               np.array([0.5 + 0j]), settings, "test", orbit.Search())
 
 
 def test_period_2_orbit_found_as_4_is_measured_over_2_revolutions(monkeypatch):
@@ -476,8 +476,8 @@ def test_shooting_judges_a_period_2_orbit_by_its_multipliers(m, stable):
     sections = [mapping.a + np.array([2e-5, 2e-4])]
     for _ in range(24):
         sections.append(mapping.step(sections[-1]))
-    note, found = orbit._shoot(mapping, np.array(sections), 2,
-                               SimpleNamespace(orbit_tolerance=TOL), WEIGHTS)
+    note, _shot, found = orbit._shoot(mapping, np.array(sections), 2,
+                                      SimpleNamespace(orbit_tolerance=TOL), WEIGHTS)
     assert found is not None, note
     state, multipliers, judged = found[:3]
     assert judged is stable
@@ -494,7 +494,7 @@ def test_a_converged_orbit_with_a_multiplier_outside_the_unit_circle_is_unstable
     from hammerstudy.sim.shooting import scaled_norm
 
     # the thesis's leak-free chamber, where docs/model.md finds it
-    case = hs.default_case(["hav=adewusi_6dof_p50", "tool.leak_area_m2=0"])
+    case = hs.default_case(["hav=adewusi_6dof_p50"])
     result = hs.simulate_case(case)
     assert result.orbit == "unstable"
     assert result.regime == "working"
@@ -616,8 +616,11 @@ def test_two_motions_without_a_period_are_one_attractor_within_1_percent_or_thei
 def test_a_settle_budget_that_runs_out_is_measured_as_not_converged():
     """sim.max_settle_s of one stretch (8 revolutions at 1830 bpm), shorter than the
     period detection needs: the run stops settling there, measures the motion as it is
-    and labels it not converged, saying why (it does not go on looking)."""
-    result = hs.simulate(["sim.transient_s=0.05", "sim.max_settle_s=0.05"])
+    and labels it not converged, saying why (it does not go on looking). A leaking
+    chamber, whose trapped air settles slowly, so that the 2-s measurement does not
+    find the period either (the leak-free nominal closes its orbit within it)."""
+    result = hs.simulate(["sim.transient_s=0.05", "sim.max_settle_s=0.05",
+                          "tool.leak_area_m2=3e-7"])
     assert (result.orbit, result.period_revs) == ("not_converged", 0)
     assert result.info["note"].startswith("still settling after sim.max_settle_s = 0.05 s")
     assert result.stats["transient_revs"] == 8.0
@@ -625,15 +628,15 @@ def test_a_settle_budget_that_runs_out_is_measured_as_not_converged():
 
 
 def test_a_period_1_orbit_repeats_every_revolution_and_holds_the_chambers_air():
-    """The nominal orbit (period 1): its revolutions are all the same revolution, so
+    """A period-1 orbit (1600 bpm): its revolutions are all the same revolution, so
     their spread and drift are 0; the chamber's air mass is the mean of rho A_UC x over
     the period, from the series."""
-    result = hs.simulate([])
+    result = hs.simulate(["tool.speed_bpm=1600"])
     assert (result.orbit, result.period_revs) == ("periodic", 1)
     assert result.metrics["cycle_repeat_error"] == 0.0
     assert result.metrics["cycle_drift"] == 0.0
     series = result.series
-    area = hs.default_case().tool.upper_chamber_area_m2
+    area = hs.default_case(["tool.speed_bpm=1600"]).tool.upper_chamber_area_m2
     mass_mg = 1e6 * float((series["upper_chamber_density_kg_m3"] * area
                            * series["chamber_length_m"]).mean())
     assert result.metrics["chamber_air_mass_mg"] == pytest.approx(mass_mg, rel=1e-3)

@@ -61,6 +61,7 @@ __all__ = [
     "switches",
     "integrate_dopri5",
     "integrate_rk4",
+    "leak_drift_rates",
 ]
 
 
@@ -1114,3 +1115,43 @@ def integrate_rk4(y0, t0, model, steps_per_sample, deadline, record):
                 return Status.NONPHYSICAL
     counters[Counter.STOP_TIME_S] = t0 + n_total * h
     return Status.OK
+
+
+@nb.njit(cache=True)
+def leak_drift_rates(pressure_pa, density_kg_m3, chamber_length_m, p, rates):
+    """How fast a seal leak of unit area [1 m²] would change the trapped air of a sealed
+    chamber, at each sample of a leak-free motion (docs/model.md, "The sealed state").
+
+    The leak is the nozzle law of :func:`rhs`, choked where sonic. With the air mass
+    ``m = rho_UC A_UC x`` and the adiabat's constant ``K = P_UC / rho_UC^gamma`` (both
+    conserved while the chamber is sealed and leak-free), a leak ``mdot`` (out of the
+    chamber, [kg/s]) gives
+
+    * ``d ln m / dt = -mdot / m``;
+    * ``d ln K / dt = 0`` for outflow (the remaining air expands isentropically), and
+      ``gamma mdot / (A_UC x) (1/rho_UC - P_a/(rho_a P_UC))`` for inflow (``mdot < 0``:
+      atmospheric air of stagnation enthalpy ``gamma/(gamma-1) P_a/rho_a`` mixes in),
+      from Eqs. 3.14-3.15 with the leak term alone.
+
+    Writes ``rates[0, i]`` = d ln m/dt and ``rates[1, i]`` = d ln K/dt per unit leak area
+    [1/(s m²)] for the samples ``pressure_pa[i]``, ``density_kg_m3[i]``,
+    ``chamber_length_m[i]``; ``p`` is the packed parameter vector (:class:`P`).
+    """
+    p_a = p[P.P_A]
+    rho_a = p[P.RHO_A]
+    gamma = p[P.GAMMA]
+    a_uc = p[P.A_UC]
+    for i in range(pressure_pa.size):
+        pressure = pressure_pa[i]
+        density = density_kg_m3[i]
+        volume_per_area = chamber_length_m[i]
+        mass_per_area = density * volume_per_area
+        if pressure >= p_a:
+            mdot = nozzle_mass_flux(pressure, density, p_a / pressure, gamma, True)
+            rates[0, i] = -mdot / (mass_per_area * a_uc)
+            rates[1, i] = 0.0
+        else:
+            mdot = -nozzle_mass_flux(p_a, rho_a, pressure / p_a, gamma, True)
+            rates[0, i] = -mdot / (mass_per_area * a_uc)
+            rates[1, i] = gamma * mdot / (a_uc * volume_per_area) * (
+                1.0 / density - p_a / (rho_a * pressure))

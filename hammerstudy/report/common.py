@@ -64,7 +64,7 @@ __all__ = [
     "REGIME_NAMES", "REGIME_MEANINGS", "ORBIT_MEANINGS", "REGIME_STYLE", "regime_style",
     "ORBIT_NAMES", "ORBIT_STYLE", "MARKED_ORBITS", "orbit_name", "orbit_style",
     "regime_guide", "EXPOSURE_CLASSES", "exposure_rows", "exposure_lines",
-    "regime_share_lines", "working_mask", "labels_of",
+    "regime_share_lines", "working_mask", "labels_of", "borderline_mask", "borderline_line",
     "DISPLAY_UNITS", "display_unit", "display_label", "display_scale", "plain_axes",
     "TITLE_CHARS", "short_description", "title_figure",
 ]
@@ -666,8 +666,29 @@ def labels_of(frame: pd.DataFrame, column: str) -> pd.Series:
     return values.where(values.notna(), "failed" if "status" in frame.columns else "unknown")
 
 
+def borderline_mask(frame: pd.DataFrame) -> pd.Series:
+    """The rows whose orbit label is borderline (``orbit_borderline``; failed rows and
+    stores without the column: none)."""
+    if "orbit_borderline" not in frame.columns:
+        return pd.Series(False, index=frame.index)
+    values = frame["orbit_borderline"].astype(object)
+    return values.where(values.notna(), False).astype(bool)
+
+
+def borderline_line(frame: pd.DataFrame) -> str:
+    """One sentence: how many rows have a borderline orbit label, and what that means."""
+    n = int(borderline_mask(frame).sum())
+    share = 100 * n / len(frame) if len(frame) else 0.0
+    return (f"**Borderline labels: {n} of {len(frame)} rows ({share:.0f} %)** — the "
+            "statistic that decided the orbit label lies within its error of a threshold, "
+            "or the search met another attractor on its way (`orbit_evidence` says "
+            "which): another tolerance may give such a row another label, while its "
+            "metrics agree within their intervals.")
+
+
 def regime_share_lines(frame: pd.DataFrame) -> list[str]:
-    """Tables of the share of each regime and orbit label among the rows."""
+    """Tables of the share of each regime and orbit label among the rows (with the
+    borderline rows of each orbit label), and the borderline share."""
     if frame.empty or ("regime" not in frame.columns and "orbit" not in frame.columns):
         return []
     n = len(frame)
@@ -679,13 +700,21 @@ def regime_share_lines(frame: pd.DataFrame) -> list[str]:
         counts = labels_of(frame, column).value_counts()
         order = [k for k in meanings if k in counts.index] + [
             k for k in counts.index if k not in meanings]
+        labels = labels_of(frame, column)
+        border = borderline_mask(frame)
+        with_border = column == "orbit" and "orbit_borderline" in frame.columns
         rows = []
         for k in order:
             name = REGIME_NAMES.get(k, k.replace("_", " ")) if column == "regime" else (
                 orbit_name(k))
-            rows.append((name, f"`{k}`", int(counts[k]), f"{100 * counts[k] / n:.0f} %",
-                         meanings.get(k, "")))
-        lines += ["", *md_table((title, "label", "rows", "share", "meaning"), rows)]
+            row = [name, f"`{k}`", int(counts[k]), f"{100 * counts[k] / n:.0f} %"]
+            if with_border:
+                row.append(int((border & labels.eq(k)).sum()))
+            rows.append((*row, meanings.get(k, "")))
+        head = ("rows", "share", "borderline") if with_border else ("rows", "share")
+        lines += ["", *md_table((title, "label", *head, "meaning"), rows)]
+        if with_border:
+            lines += ["", borderline_line(frame)]
     return lines
 
 

@@ -29,6 +29,7 @@ import pandas as pd
 from .common import (
     MARKED_ORBITS,
     REGIME_STYLE,
+    borderline_mask,
     column_info,
     column_label,
     display_label,
@@ -99,7 +100,8 @@ def regime_map_figure(frame: pd.DataFrame, x: str, y: str, *, units: Mapping[str
                       study_id: str = ""):
     """Scatter of the rows over the factor columns ``x`` and ``y``, one colour and marker
     per regime (failed rows as grey crosses), the quasi-periodic and the chaotic runs
-    each ringed in their own colour and marker (:func:`orbit_marks`), with a legend
+    each ringed in their own colour and marker (:func:`orbit_marks`), the rows whose
+    orbit label is borderline dotted in black, with a legend
     (``"working cycle (12)"``, ``"chaotic motion (3 runs)"``); the axes in display units
     (mm, kPa) without offset text, the study's ``description`` as the figure's title when
     given. Returns the figure (drawn into ``ax`` when given)."""
@@ -128,6 +130,12 @@ def regime_map_figure(frame: pd.DataFrame, x: str, y: str, *, units: Mapping[str
         ax.scatter(_scaled(sel[x], sx), _scaled(sel[y], sy), marker=marker, s=130,
                    facecolors="none", edgecolors=colour,
                    linewidths=1.4, zorder=4, label=f"{name} ({_runs(len(sel))})")
+    border = borderline_mask(frame) & labels.ne("failed")
+    if border.any():
+        sel = frame[border]
+        ax.scatter(_scaled(sel[x], sx), _scaled(sel[y], sy), marker=".", s=14, c="black",
+                   zorder=5, label=f"borderline label ({_runs(int(border.sum()))}, "
+                   f"{100 * border.mean():.0f} %)")
     ax.set_xlabel(display_label(x, units.get(x)))
     ax.set_ylabel(display_label(y, units.get(y)))
     ax.set_title(title, fontsize=10)
@@ -274,4 +282,6 @@ def regime_map_lines(
             lines += ["", "Ringed on the map: " + " and ".join(ringed) + ", motions without a "
                       "period whose metrics are long-run means with a 95 % CI, not the "
                       "values of one period."]
+        if borderline_mask(frame).any():
+            lines += ["", "Dotted in black: the rows whose orbit label is borderline."]
     return lines

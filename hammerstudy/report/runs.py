@@ -555,6 +555,15 @@ def _config_lines(row: pd.Series, hav_kind: str | None) -> list[str]:
     return format_sections(sections)
 
 
+def _evidence(row) -> str:
+    """The orbit label's evidence, marked when borderline (stores without it: none)."""
+    text = row.get("orbit_evidence")
+    if _missing(text):
+        return _NONE
+    border = row.get("orbit_borderline")
+    return ("borderline: " if not _missing(border) and bool(border) else "") + str(text)
+
+
 def format_run(run: Run) -> str:
     """Everything stored for one run: where, outcome, config by group with units,
     metrics with labels and units, solver statistics, provenance."""
@@ -566,6 +575,7 @@ def format_run(run: Run) -> str:
         ["status", str(row["status"])],
         ["regime", format_value(row.get("regime"))],
         ["orbit", format_value(row.get("orbit"))],
+        ["evidence", _evidence(row)],
         ["finished", _format_time(row.get("finished_at"))],
         ["wall time", f"{format_value(row.get('wall_time_s'))} s"
          if not _missing(row.get("wall_time_s")) else _NONE],
@@ -739,6 +749,7 @@ def format_diff(a: Run, b: Run) -> str:
         ["status", str(ra["status"]), str(rb["status"])],
         ["regime", format_value(ra.get("regime")), format_value(rb.get("regime"))],
         ["orbit", format_value(ra.get("orbit")), format_value(rb.get("orbit"))],
+        ["evidence", _evidence(ra), _evidence(rb)],
     ]
     lines = format_table(head)
     if a.run_id == b.run_id:

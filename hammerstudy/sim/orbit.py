@@ -50,12 +50,13 @@ from .shooting import (
     FixedPoint,
     anderson,
     detect_period,
-    dmd_multipliers,
+    dmd_estimate,
     newton_picard_known_subspace,
     scaled_norm,
 )
 
-__all__ = ["SteadyState", "steady_state", "ORBITS", "same_attractor", "minimal_period"]
+__all__ = ["SteadyState", "steady_state", "ORBITS", "same_attractor", "minimal_period",
+           "measure_orbit"]
 
 ORBITS = ("periodic", "neutral", "unstable", "chaotic", "quasi_periodic", "not_converged")
 #: The labels of a converged, stable (or neutral) periodic orbit.
@@ -93,6 +94,25 @@ NEUTRAL_MODES = 2
 EXTRAPOLATION_FAILURES = ("diverged", "step-underflow", "chattering")
 
 
+@dataclass(frozen=True)
+class Shot:
+    """One attempt at the k-revolution orbit: whether the shooting converged, its
+    residual, and the largest multiplier modulus (NaN where it did not converge)."""
+
+    period_revs: int
+    converged: bool
+    residual: float
+    max_modulus: float = math.nan
+
+
+@dataclass
+class Search:
+    """What a start's search tried: a line per attempt (``notes``) and each shot."""
+
+    notes: list[str] = field(default_factory=list)
+    shots: list[Shot] = field(default_factory=list)
+
+
 @dataclass
 class SteadyState:
     """Where a start ends up, and how it got there.
@@ -119,8 +139,16 @@ class SteadyState:
     measured_revs: int
     note: str = ""
     attempts: list[str] = field(default_factory=list)
+    shots: list[Shot] = field(default_factory=list)
+    #: revolutions of a non-periodic transient before the orbit was reached
+    nonperiodic_transient_revs: int = 0
     revolutions: list[dict] = field(default_factory=list)
     long_run: LongRun | None = None
+    #: the size of the multipliers' error (:class:`hammerstudy.sim.shooting.DmdEstimate`)
+    multiplier_error: float = math.nan
+    #: a leak-free chamber's sealed state: how its member was selected
+    #: (:class:`hammerstudy.sim.sealed.SealedSelection`)
+    sealed_selection: object | None = None
 
 
 def _seed(sections: np.ndarray, k: int, depth: int) -> list[tuple[np.ndarray, np.ndarray]]:
@@ -199,8 +227,8 @@ def steady_state(integrator: Integrator, y0: np.ndarray, settings: SimulationSet
     while sections.shape[0] - 1 < n_transient:
         more = integrator.sections(sections[-1], stretch, "transient")
         sections = np.vstack([sections, more[1:]])
-    attempts: list[str] = []
-    unstable: tuple[int, np.ndarray, float] | None = None
+    search = Search()
+    unstable: tuple[int, np.ndarray, float, float] | None = None
     failed_at: dict[int, float] = {}  # k -> repeat distance when its shooting last failed
     stall = _Stall()
     while True:
@@ -214,7 +242,7 @@ def steady_state(integrator: Integrator, y0: np.ndarray, settings: SimulationSet
             # a stalled motion gets one last attempt before it counts as stationary
             if (structured and fresh) or stall.at is not None:
                 orbit = _try_orbit(integrator, sections, k, settings, weights, start,
-                                   attempts)
+                                   search)
                 if isinstance(orbit, SteadyState):
                     return orbit
                 if orbit is not None:
@@ -222,13 +250,13 @@ def steady_state(integrator: Integrator, y0: np.ndarray, settings: SimulationSet
                 failed_at[k] = d_k
         if stall.at is not None:  # stationary without a period: a torus or chaos
             return _measure_motion(integrator, sections[stall.at], settings, start,
-                                   attempts, unstable, settle_revs=max(budget - _used(
+                                   search, unstable, settle_revs=max(budget - _used(
                                        integrator), 0))
         if _used(integrator) >= budget:
             break
         more = integrator.sections(sections[-1], stretch, "transient")
         sections = np.vstack([sections, more[1:]])
-    return _measure_motion(integrator, sections[-1], settings, start, attempts, unstable,
+    return _measure_motion(integrator, sections[-1], settings, start, search, unstable,
                            settle_revs=0)
 
 
@@ -239,24 +267,26 @@ def _used(integrator: Integrator) -> int:
 
 def _try_orbit(integrator: Integrator, sections: np.ndarray, k: int,
                settings: SimulationSettings, weights: np.ndarray, start: str,
-               attempts: list[str]):
+               search: Search):
     """Shoot for the k-revolution orbit: its measured :class:`SteadyState` where it is
-    stable (or neutral), ``(k, multipliers, shooting residual)`` where it converged but
-    is unstable, else None."""
-    note, found = _shoot(integrator, sections, k, settings, weights)
-    attempts.append(note)
+    stable (or neutral), ``(k, multipliers, shooting residual, multipliers' error)``
+    where it converged but is unstable, else None."""
+    note, shot, found = _shoot(integrator, sections, k, settings, weights)
+    search.notes.append(note)
+    search.shots.append(shot)
     if found is None:
         return None
-    state, multipliers, stable, residual = found
+    state, multipliers, stable, residual, error = found
     if stable is False:
-        return k, multipliers, residual
-    measured = _measure_orbit(integrator, state, k, multipliers, settings, start, attempts)
+        return k, multipliers, residual, error
+    measured = measure_orbit(integrator, state, k, multipliers, settings, start, search,
+                             multiplier_error=error)
     if measured.orbit == "periodic" and integrator.tool.leak_area_m2 > 0.0 and \
             measured.revolutions and \
             all(r["orifice_max"] <= 0.0 for r in measured.revolutions):
-        measured = _refine_sealed(integrator, measured, k, settings, start, attempts)
+        measured = _refine_sealed(integrator, measured, k, settings, start, search)
     if stable is None and measured.orbit != "neutral":  # near +1, but not a sealed family
-        return k, multipliers, residual
+        return k, multipliers, residual, error
     return measured
 
 
@@ -275,7 +305,8 @@ def guarded_anderson(G, x0: np.ndarray, weights: np.ndarray, **kwargs) -> FixedP
 def _shoot(integrator: Integrator, sections: np.ndarray, k: int,
            settings: SimulationSettings, weights: np.ndarray):
     """Converge the k-revolution orbit from the transient's last sections; returns a
-    note and ``(state, multipliers, stable)``, or None when it does not converge.
+    note, the :class:`Shot` and ``(state, multipliers, stable, residual, multipliers'
+    error)``, or None when it does not converge.
     ``stable`` is None where only multipliers at +1 lie outside the unit circle in a
     leak-free chamber (neutral, if the orbit is sealed)."""
     tol = settings.orbit_tolerance
@@ -287,24 +318,28 @@ def _shoot(integrator: Integrator, sections: np.ndarray, k: int,
                              max_evaluations=ANDERSON_EVALUATIONS, depth=ANDERSON_DEPTH,
                              seed=_seed(sections, k, ANDERSON_DEPTH))
     if fixed is None:
-        return (f"k={k}: an accelerated iterate left the physical states", None)
+        return (f"k={k}: an accelerated iterate left the physical states",
+                Shot(k, False, math.inf), None)
     if not fixed.converged:
         return (f"k={k}: not converged ({fixed.evaluations} maps, residual "
-                f"{fixed.residual:.2g})", None)
+                f"{fixed.residual:.2g})", Shot(k, False, fixed.residual), None)
     iterates = _iterates(sections, k, ANDERSON_DEPTH + 2)
-    multipliers = dmd_multipliers(iterates, weights, noise=max(fixed.residual, 1e-14))
+    estimate = dmd_estimate(iterates, weights, noise=max(fixed.residual, 1e-14))
+    multipliers = estimate.multipliers
     stable: bool | None = bool(multipliers.size == 0 or np.abs(multipliers).max() < 1.0)
     if not stable and integrator.tool.leak_area_m2 == 0.0 and \
             stable_but_neutral(multipliers, NEUTRAL_MODES):
         stable = None  # a leak-free sealed family, if the measured orbit is sealed
     note = (f"k={k}: converged in {fixed.evaluations} maps to {fixed.residual:.2g}, "
             f"max |mu| {np.abs(multipliers).max() if multipliers.size else 0.0:.3f}")
-    return note, (fixed.x, multipliers, stable, fixed.residual)
+    modulus = float(np.abs(multipliers).max()) if multipliers.size else 0.0
+    return note, Shot(k, True, fixed.residual, modulus), (fixed.x, multipliers, stable,
+                                                          fixed.residual, estimate.error)
 
 
 def _refine_sealed(integrator: Integrator, measured: SteadyState, k: int,
                    settings: SimulationSettings, start: str,
-                   attempts: list[str]) -> SteadyState:
+                   search: Search) -> SteadyState:
     """A sealed orbit of a leaking chamber: its trapped air mass and entropy relax only
     through the leak, a slow mode that a residual test stops short of (the shooting's
     point lies about r / (1 - mu) from the orbit). Newton–Picard on the known subspace of
@@ -324,12 +359,12 @@ def _refine_sealed(integrator: Integrator, measured: SteadyState, k: int,
     fixed = newton_picard_known_subspace(G, x0, directions, weights,
                                          tol=0.1 * settings.orbit_tolerance,
                                          max_evaluations=SEALED_REFINE_EVALUATIONS)
-    attempts.append(f"k={k}: sealed, Newton-Picard on the trapped air: {fixed.evaluations} "
-                    f"maps to {fixed.residual:.2g}")
+    search.notes.append(f"k={k}: sealed, Newton-Picard on the trapped air: "
+                        f"{fixed.evaluations} maps to {fixed.residual:.2g}")
     if fixed.residual >= measured.residual:
         return measured
-    return _measure_orbit(integrator, fixed.x, k, measured.floquet_multipliers, settings,
-                          start, attempts)
+    return measure_orbit(integrator, fixed.x, k, measured.floquet_multipliers, settings,
+                         start, search, multiplier_error=measured.multiplier_error)
 
 
 def stable_but_neutral(multipliers: np.ndarray, neutral: int) -> bool:
@@ -374,9 +409,11 @@ def measured_revolutions(integrator: Integrator, state: np.ndarray, k: int,
     return record, values
 
 
-def _measure_orbit(integrator: Integrator, state: np.ndarray, k: int,
-                   multipliers: np.ndarray, settings: SimulationSettings, start: str,
-                   attempts: list[str]) -> SteadyState:
+def measure_orbit(integrator: Integrator, state: np.ndarray, k: int,
+                  multipliers: np.ndarray, settings: SimulationSettings, start: str,
+                  search: Search, *, multiplier_error: float = math.nan) -> SteadyState:
+    """The orbit through the section ``state`` of period ``k`` (or a divisor of it that
+    already closes), measured over one period: its labels and per-revolution values."""
     record, revolutions = measured_revolutions(integrator, state, k)
     per_rev = integrator.per_rev
     sections = np.ascontiguousarray(record.states[:, ::per_rev].T)  # k + 1 sections
@@ -408,14 +445,16 @@ def _measure_orbit(integrator: Integrator, state: np.ndarray, k: int,
         record=record,
         measured_revs=period,
         note=note,
-        attempts=attempts,
+        attempts=search.notes,
+        shots=search.shots,
         revolutions=revolutions,
+        multiplier_error=multiplier_error,
     )
 
 
 def _measure_motion(integrator: Integrator, state: np.ndarray,
-                    settings: SimulationSettings, start: str, attempts: list[str],
-                    unstable: tuple[int, np.ndarray, float] | None, *,
+                    settings: SimulationSettings, start: str, search: Search,
+                    unstable: tuple[int, np.ndarray, float, float] | None, *,
                     settle_revs: int) -> SteadyState:
     """No stable periodic orbit (yet): measure the motion's long-run means
     (:func:`hammerstudy.sim.long_run.measure_long_run`); where its sections settle onto
@@ -425,19 +464,20 @@ def _measure_motion(integrator: Integrator, state: np.ndarray,
     if run.period_found is not None:
         k, sections = run.period_found
         weights = integrator.weights(sections[-1])
-        orbit = _try_orbit(integrator, sections, k, settings, weights, start, attempts)
+        orbit = _try_orbit(integrator, sections, k, settings, weights, start, search)
         if isinstance(orbit, SteadyState):
             orbit.note = (orbit.note + "; " if orbit.note else "") + \
                 f"reached after a non-periodic transient of {sections.shape[0] - 1} revolutions"
+            orbit.nonperiodic_transient_revs = sections.shape[0] - 1
             return orbit
         if orbit is not None:
             unstable = orbit
         left = max(settle_revs - (sections.shape[0] - 1), 0)
         run = measure_long_run(integrator, sections[-1], settings, context,
                                settle_revs=left, look_for_period=False)
-    residual = math.nan
+    residual, error = math.nan, math.nan
     if unstable is not None:
-        orbit, period, multipliers, residual = "unstable", *unstable
+        orbit, (period, multipliers, residual, error) = "unstable", unstable
         note = (f"the period-{period} orbit (shooting residual {residual:.2g}) is unstable; "
                 f"{run.note}")
     elif run.stationary and run.motion != "periodic":
@@ -457,7 +497,8 @@ def _measure_motion(integrator: Integrator, state: np.ndarray,
         floquet_multipliers=multipliers, stable=False if unstable is not None else None,
         state=run.state, sections=run.state[None, :], record=run.record,
         measured_revs=min(run.measured_revs, run.record.states.shape[1] // context.per_rev),
-        note=note, attempts=attempts, long_run=run,
+        note=note, attempts=search.notes, shots=search.shots, long_run=run,
+        multiplier_error=error,
     )
 
 

@@ -13,6 +13,7 @@ versions).
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import math
 import os
@@ -29,9 +30,19 @@ from ..metrics.exposure import exposure_metrics
 from ..models.hammer import ToolParameters, WorkpieceParameters, static_equilibrium
 from ..models.hand_arm import HandArmModel
 from .case import Case
+from .evidence import LabelEvidence, orbit_evidence
 from .integrate import Integrator, SimulationError
+from .long_run import LYAPUNOV_TOLERANCE_PER_REV
 from .measure import REGIMES, SEGMENT_METRICS, measure
-from .orbit import ORBITS, SteadyState, measure_context, same_attractor, steady_state
+from .orbit import (
+    ORBITS,
+    Search,
+    SteadyState,
+    measure_context,
+    measure_orbit,
+    same_attractor,
+    steady_state,
+)
 from .revolutions import (
     AVERAGED_METRICS,
     PEAK_METRICS,
@@ -39,6 +50,7 @@ from .revolutions import (
     regime_of_shares,
     summarise,
 )
+from .sealed import drift_of_record, needs_selection, select_sealed_member
 
 #: Peak metrics: the mean of the per-revolution extremes for every kind of motion.
 PEAKS = frozenset(m for m, _, _ in PEAK_METRICS)
@@ -125,6 +137,11 @@ class SimulationResult:
     starts: list[dict] = field(default_factory=list)
     wall_time_s: float = 0.0
     info: dict = field(default_factory=dict)
+    #: whether the orbit label lies within its deciding statistic's error of a
+    #: threshold, and that statistic, its error and the threshold in one line
+    #: (:func:`hammerstudy.sim.evidence.orbit_evidence`)
+    orbit_borderline: bool = False
+    orbit_evidence: str = ""
 
     @cached_property
     def series(self):
@@ -268,7 +285,65 @@ def steady_state_of(case: Case, start: str,
     """The steady state of ``case`` from one start (a name of ``sim.starts``)."""
     integrator, static = _integrator(case, deadline)
     initial = _initial_state(case, start, integrator, static)
-    return steady_state(integrator, initial.state, case.settings, start), integrator
+    steady = steady_state(integrator, initial.state, case.settings, start)
+    if needs_selection(steady, integrator):
+        steady = _selected_member(integrator, steady, case.settings, start)
+    return steady, integrator
+
+
+#: Rounds of selection a run may take: a drift that opens the orifices can end in
+#: another sealed state, from which the drift goes on.
+SELECTION_ROUNDS = 2
+
+
+def _selected_member(integrator: Integrator, steady: SteadyState,
+                     settings, start: str) -> SteadyState:
+    """The sealed state of a leak-free chamber: the member of its family that a
+    vanishing seal leak selects (:func:`hammerstudy.sim.sealed.select_sealed_member`),
+    measured like any steady state.
+
+    Where the drift opens the orifices, the chamber exchanges air through them and runs
+    on to whatever it reaches; a sealed state there is followed in turn. Where no member
+    balances the leak (the balance not reached, or the drift leaving the family again
+    after a refill), the run keeps the member its start reached, marked so: any other
+    choice would depend on the path the search took, not on the tool."""
+    p = integrator.model.parameters
+    own = steady
+    # the shots before the selection met the family's other members, which the leak
+    # drift leaves: they say nothing of another attractor
+    search = Search(list(steady.attempts), [])
+    for _ in range(SELECTION_ROUNDS):
+        if steady.long_run is None:
+            drift = drift_of_record(steady.record, steady.measured_revs, integrator.per_rev,
+                                    p)
+        else:  # the long run's last revolutions
+            record = steady.long_run.record
+            drift = drift_of_record(record, (record.states.shape[1] - 1) // integrator.per_rev,
+                                    integrator.per_rev, p)
+        state, selection = select_sealed_member(integrator, steady, settings, drift)
+        search.notes.append(f"sealed: {selection.note}")
+        if not (selection.balanced or selection.left_family):
+            break
+        if selection.period_revs and not selection.left_family:
+            selected = measure_orbit(integrator, state, selection.period_revs,
+                                     selection.multipliers, settings, start, search,
+                                     multiplier_error=selection.multiplier_error)
+        else:  # no period, or out of the sealed family: run it to what it is
+            selected = steady_state(integrator, state, settings, start)
+            selected.attempts = search.notes + selected.attempts
+        selected.note = selection.note + ("; " + selected.note if selected.note and
+                                          selected.orbit != "neutral" else "")
+        selected.sealed_selection = selection
+        if not (selection.left_family and needs_selection(selected, integrator)):
+            return selected
+        steady = selected
+        selection = dataclasses.replace(selection, cycles=True)
+    reason = ("no sealed member balances the leak: a vanishing leak would cycle the chamber "
+              "between refills through its orifices" if selection.cycles else selection.note)
+    own.note = f"{reason}; the run keeps the member its start reached"
+    own.attempts = search.notes
+    own.sealed_selection = dataclasses.replace(selection, balanced=False)
+    return own
 
 
 def _window(case: Case, deadline: float = 0.0) -> tuple[SteadyState, Integrator]:
@@ -364,10 +439,15 @@ def simulate_case(case: Case) -> SimulationResult:
     summaries, distinct = [], []
     first_metrics: dict | None = None
     first_regime = ""
+    evidence: list[LabelEvidence] = []
     for steady, integrator in outcomes:
         metrics, regime = steady_metrics(case, steady, integrator)
         if first_metrics is None:
             first_metrics, first_regime = metrics, regime
+        evidence.append(orbit_evidence(
+            steady, orbit_tolerance=settings.orbit_tolerance,
+            weights=integrator.weights(steady.state),
+            lyapunov_threshold_1_s=LYAPUNOV_TOLERANCE_PER_REV / integrator.revolution_s))
         weights = integrator.weights(steady.state)
         if not any(same_attractor(other, steady, weights, settings.orbit_tolerance, om,
                                   metrics) for other, om in distinct):
@@ -377,7 +457,8 @@ def simulate_case(case: Case) -> SimulationResult:
             "period_revs": steady.period_revs, "residual": steady.residual,
             **{m: metrics[m] for m in START_METRICS},
             "revolutions": dict(integrator.revolutions), "note": steady.note,
-            "attempts": list(steady.attempts),
+            "attempts": list(steady.attempts), "orbit_borderline": evidence[-1].borderline,
+            "orbit_evidence": evidence[-1].text,
         })
     assert first_metrics is not None
     first_metrics["attractor_count"] = float(len(distinct))
@@ -406,6 +487,8 @@ def simulate_case(case: Case) -> SimulationResult:
         initial_state=InitialState(steady.state, steady.start),
         starts=summaries,
         wall_time_s=time.perf_counter() - wall0,
+        orbit_borderline=evidence[0].borderline,
+        orbit_evidence=evidence[0].text,
     )
     result.info.update(
         config=case.model_config(),

@@ -25,6 +25,7 @@ iteration for computing periodic solutions. SIAM J. Sci. Comput. 19, 1188-1209.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
@@ -37,6 +38,8 @@ __all__ = [
     "FixedPoint",
     "anderson",
     "dmd_multipliers",
+    "dmd_estimate",
+    "DmdEstimate",
     "arnoldi_multipliers",
 ]
 
@@ -204,17 +207,17 @@ def newton_picard_known_subspace(
         evaluations += 1
 
 
-def dmd_multipliers(iterates: np.ndarray, weights: np.ndarray, *, noise: float,
-                    max_modes: int = 6) -> np.ndarray:
-    """Dominant Floquet multipliers from plain iterates ``x_0, x_1, ...`` (rows) of the
-    map, oldest first, approaching its fixed point.
+@dataclass(frozen=True)
+class DmdEstimate:
+    """Floquet multipliers from :func:`dmd_estimate`, largest modulus first, and the
+    error of the largest modulus (NaN where it cannot be told)."""
 
-    Their differences obey ``d_{j+1} = M d_j`` near the orbit; the eigenvalues of the
-    least-squares ``M`` on the span of the differences (dynamic-mode decomposition, rank
-    cut where the singular values fall below ``noise`` times the square root of the
-    number of states) are the multipliers of the modes the transient excited, sorted by
-    modulus, largest first. An empty array when no difference stands out of the noise.
-    """
+    multipliers: np.ndarray
+    error: float
+
+
+def _dmd(iterates: np.ndarray, weights: np.ndarray, noise: float,
+         max_modes: int) -> np.ndarray:
     scaled = np.asarray(iterates, dtype=float) / weights
     d = np.diff(scaled, axis=0).T  # states x (m + 1)
     if d.shape[1] < 2:
@@ -226,9 +229,42 @@ def dmd_multipliers(iterates: np.ndarray, weights: np.ndarray, *, noise: float,
     if rank == 0:
         return np.array([], dtype=complex)
     U, s, Vh = U[:, :rank], s[:rank], Vh[:rank]
-    reduced = U.T @ Y @ Vh.T / s
-    mu = np.linalg.eigvals(reduced)
+    mu = np.linalg.eigvals(U.T @ Y @ Vh.T / s)
     return mu[np.argsort(-np.abs(mu))]
+
+
+def dmd_estimate(iterates: np.ndarray, weights: np.ndarray, *, noise: float,
+                 max_modes: int = 6) -> DmdEstimate:
+    """Dominant Floquet multipliers from plain iterates ``x_0, x_1, ...`` (rows) of the
+    map, oldest first, approaching its fixed point, and the error of the largest
+    modulus.
+
+    Their differences obey ``d_{j+1} = M d_j`` near the orbit; the eigenvalues of the
+    least-squares ``M`` on the span of the differences (dynamic-mode decomposition, rank
+    cut where the singular values fall below ``noise`` times the square root of the
+    number of states) are the multipliers of the modes the transient excited, sorted by
+    modulus, largest first; empty when no difference stands out of the noise. The error
+    is the largest change of the leading modulus when the oldest or the newest iterate is
+    left out (a two-point jackknife, from five iterates on): the noise and the
+    nonlinearity the transient still carries, which a formula for the noise alone misses.
+    """
+    mu = _dmd(iterates, weights, noise, max_modes)
+    error = math.nan
+    if mu.size and len(iterates) >= 5:
+        leading = float(np.abs(mu[0]))
+        changes = [abs(float(np.abs(other[0])) - leading)
+                   for other in (_dmd(iterates[1:], weights, noise, max_modes),
+                                 _dmd(iterates[:-1], weights, noise, max_modes))
+                   if other.size]
+        error = max(changes) if changes else math.nan
+    return DmdEstimate(mu, error)
+
+
+def dmd_multipliers(iterates: np.ndarray, weights: np.ndarray, *, noise: float,
+                    max_modes: int = 6) -> np.ndarray:
+    """The multipliers of :func:`dmd_estimate` (largest modulus first) without their
+    error."""
+    return _dmd(iterates, weights, noise, max_modes)
 
 
 def arnoldi_multipliers(

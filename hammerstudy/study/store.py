@@ -23,40 +23,46 @@ it listed has gone, so it never misses a row.
 
 Columns of a row (one row per run):
 
-=================  ===========  =====================================================
-column             type         meaning
-=================  ===========  =====================================================
-``run_id``         string       hash of the model configuration (``info["config_hash"]``,
-                                :func:`run_id`, ``Case.config_hash``)
-``study_id``       string       the study (or sweep) the run belongs to
-``sample_index``   int64        row of the design / job number of the sweep
-``status``         string       ``ok`` (regime ``working``), ``weak-regime`` (it
-                                ran, but ``sealed``, ``no_impact``,
-                                ``multi_impact`` or ``skipped_blows``), ``failed``
-                                (no metrics)
-``regime``         string       :data:`~hammerstudy.sim.run.REGIMES`; null
-                                when failed
-``orbit``          string       :data:`~hammerstudy.sim.run.ORBITS` (``periodic``,
-                                ``unstable``, ``quasi_periodic``,
-                                ``not_converged``); null when failed
-``error``          string       ``"ExceptionType: message"`` when failed, else null
-``error_kind``     string       ``exception`` / ``diverged`` / ``timeout`` /
-                                ``crash`` / ... when failed, else null
-``wall_time_s``    float64      wall time of the run [s]
-``finished_at``    timestamp    UTC time the row was made
-``overrides``      string       JSON list of the override strings of the run
-                                (``hammerstudy.simulate(json.loads(...))`` reruns
-                                it), null when not given
-``group.<g>``      string       group choices: ``group.hav`` = ``adewusi_6dof_p75``
-``cfg.<path>``     see below    every value of the model configuration (the tool,
-                                hav, glove, workpiece, sim and exposure groups), by
-                                its dotted path: ``cfg.tool.speed_bpm``;
-                                list items as ``cfg.hav.masses_kg[0]``
-``<metric>``       float64      every metric under its own plain name
-                                (``handle_acc_hw_rms_m_s2``); no dot in the name
-``stat.<name>``    float64      integrator statistics (``stat.accepted_steps``)
-``info.<name>``    inferred     free extra values a caller adds
-=================  ===========  =====================================================
+=====================  ===========  =====================================================
+column                 type         meaning
+=====================  ===========  =====================================================
+``run_id``             string       hash of the model configuration (``info["config_hash"]``,
+                                    :func:`run_id`, ``Case.config_hash``)
+``study_id``           string       the study (or sweep) the run belongs to
+``sample_index``       int64        row of the design / job number of the sweep
+``status``             string       ``ok`` (regime ``working``), ``weak-regime`` (it
+                                    ran, but ``sealed``, ``no_impact``,
+                                    ``multi_impact`` or ``skipped_blows``), ``failed``
+                                    (no metrics)
+``regime``             string       :data:`~hammerstudy.sim.run.REGIMES`; null
+                                    when failed
+``orbit``              string       :data:`~hammerstudy.sim.run.ORBITS` (``periodic``,
+                                    ``unstable``, ``quasi_periodic``,
+                                    ``not_converged``); null when failed
+``orbit_borderline``   bool         the orbit label lies within its deciding
+                                    statistic's error of a threshold (another
+                                    tolerance may give the other label); null when
+                                    failed
+``orbit_evidence``     string       that statistic, its value and error, and the
+                                    threshold, in one line; null when failed
+``error``              string       ``"ExceptionType: message"`` when failed, else null
+``error_kind``         string       ``exception`` / ``diverged`` / ``timeout`` /
+                                    ``crash`` / ... when failed, else null
+``wall_time_s``        float64      wall time of the run [s]
+``finished_at``        timestamp    UTC time the row was made
+``overrides``          string       JSON list of the override strings of the run
+                                    (``hammerstudy.simulate(json.loads(...))`` reruns
+                                    it), null when not given
+``group.<g>``          string       group choices: ``group.hav`` = ``adewusi_6dof_p75``
+``cfg.<path>``         see below    every value of the model configuration (the tool,
+                                    hav, glove, workpiece, sim and exposure groups), by
+                                    its dotted path: ``cfg.tool.speed_bpm``;
+                                    list items as ``cfg.hav.masses_kg[0]``
+``<metric>``           float64      every metric under its own plain name
+                                    (``handle_acc_hw_rms_m_s2``); no dot in the name
+``stat.<name>``        float64      integrator statistics (``stat.accepted_steps``)
+``info.<name>``        inferred     free extra values a caller adds
+=====================  ===========  =====================================================
 
 Config values: numbers (int or float) are float64, booleans bool (pandas
 ``boolean`` when read through this module), text string. A column whose values
@@ -170,6 +176,8 @@ CORE_SCHEMA = pa.schema(
         ("status", pa.string()),
         ("regime", pa.string()),
         ("orbit", pa.string()),
+        ("orbit_borderline", pa.bool_()),
+        ("orbit_evidence", pa.string()),
         ("error", pa.string()),
         ("error_kind", pa.string()),
         ("wall_time_s", pa.float64()),
@@ -263,6 +271,8 @@ def record_from_result(
         status="ok" if result.regime in OK_REGIMES else "weak-regime",
         regime=result.regime,
         orbit=getattr(result, "orbit", None),
+        orbit_borderline=getattr(result, "orbit_borderline", None),
+        orbit_evidence=getattr(result, "orbit_evidence", None),
         error=None,
         error_kind=None,
         wall_time_s=float(result.wall_time_s),

@@ -44,7 +44,7 @@ gravity_m_s2: 9.8                          # g, §3.3.4
 # Options beyond the thesis (off reproduces the thesis)
 choked_flow: false                # sonic limit on orifice flow above P/P_a = 1.89
 clip_contact_forces: false        # contact forces never tensile
-leak_area_m2: 3.0e-7              # seal leak of the upper chamber: an unringed piston in an H7/f7 running fit (docs/model.md#the-seal-leak); 0: the thesis leak-free chamber
+leak_area_m2: 0.0                 # seal leak of the upper chamber [m²]; 0: the thesis leak-free chamber (default); e.g. 3e-7, an unringed piston in an H7/f7 running fit (docs/model.md#the-seal-leak)
 handle_mass_kg: 0.0               # > 0: the handle is a mass on a spring-damper to the body
 handle_stiffness_n_per_m: 1.0e6   # its mount (used only with handle_mass_kg > 0)
 handle_damping_ns_per_m: 100.0
