@@ -65,7 +65,8 @@ def _simulate_case(overrides: tuple[str, ...]) -> dict:
     except Exception as error:  # noqa: BLE001 - a failed case is a row, not a crash
         return {"error": f"{type(error).__name__}: {error}".splitlines()[0]}
     return dict(result.metrics, regime=result.regime, orbit=result.orbit,
-                starts=result.starts)
+                orbit_borderline=result.orbit_borderline,
+                orbit_evidence=result.orbit_evidence, starts=result.starts)
 
 
 def chapter4_spec() -> Chapter4Spec:
@@ -116,6 +117,8 @@ def chapter4_comparison(n_jobs: int = 2, extra: tuple[str, ...] = ()) -> list[di
         metrics = ours[(record["table"], record["case"])]
         record["regime"] = metrics.get("regime", "failed")
         record["orbit"] = metrics.get("orbit", "")
+        record["orbit_borderline"] = metrics.get("orbit_borderline", False)
+        record["orbit_evidence"] = metrics.get("orbit_evidence", "")
         record["starts"] = metrics.get("starts", [])
         record["attractor_count"] = metrics.get("attractor_count", math.nan)
         record["overrides"] = " ".join(

@@ -222,8 +222,14 @@ def write_chapter4_report(
         "(1300 bpm, Tables 4.9-4.10, push force; see docs/model.md, \"Where the model and "
         "the thesis disagree\") or it is a laboratory value. *orbit*: a row whose orbit is "
         "not periodic is a long-run mean of a motion without a stable period "
-        "(docs/model.md, \"Measuring a motion\"), not a value over one period.",
+        "(docs/model.md, \"Measuring a motion\"), not a value over one period; "
+        "*borderline*: the statistic that decided the orbit label lies within its error "
+        "of a threshold, or the search met another attractor (docs/model.md, \"Labels and "
+        "their evidence\"; the evidence is in chapter4.csv).",
     ]
+    cases = {(r["table"], r["case"]) for r in rows}
+    border = {(r["table"], r["case"]) for r in rows if r.get("orbit_borderline")}
+    lines.append(f"Borderline orbit labels: {len(border)} of {len(cases)} cases.")
     if note:
         lines += ["", note]
     for table in sorted({r["table"] for r in rows}, key=lambda t: tuple(map(int, t.split(".")))):
@@ -246,7 +252,8 @@ def write_chapter4_report(
             lines.append(
                 f"| {r['case']} | {r['quantity']} | {r['thesis']:.6g} | {r['ours']:.6g} | "
                 f"{r['error_pct']:+.1f} % | {change[0]} | {change[1]} | {direction} | "
-                f"{r.get('regime', '')} | {r.get('orbit', '')} |"
+                f"{r.get('regime', '')} | {r.get('orbit', '')}"
+                f"{' (borderline)' if r.get('orbit_borderline') else ''} |"
             )
     lines += attractor_lines(rows)
     path = out / "chapter4.md"
