@@ -60,6 +60,7 @@ def test_metrics_grouped_with_units_kpa_and_no_zero_cis():
     assert "+0.0 %" in p_max
     # no line of its own for a CI or an extreme equal to the mean, no "± 0"
     assert not any(ln.rstrip().endswith(("_ci95", "_max", "_min")) for ln in lines)
+    assert "extreme revolution" not in text  # every extreme equals its mean: no column
     assert "±" not in "\n".join(ln for ln in lines if "m/s²" in ln or "kPa" in ln)
     # quiet metrics (0 or undefined for this run) named once, not printed as rows
     assert "Not shown, 0 or not defined for this run: sealed_share, lyapunov_exponent_1_s" \
@@ -77,8 +78,18 @@ def test_a_motion_without_a_period_shows_its_ci_and_extremes():
     assert "3.407 ± 0.059" in line and "m/s²" in line  # rounded to its uncertainty
     p_max = next(ln for ln in text.splitlines() if ln.endswith("  p_uc_max_pa"))
     assert "483.0 ± 1.2" in p_max and "kPa" in p_max
-    extreme = next(ln for ln in text.splitlines() if ln.endswith("  p_uc_max_pa_max"))
-    assert "extreme revolution" in extreme and "490.1" in extreme
+    assert p_max.split()[-2] == "490.1"  # the extreme revolution, in its column
+    assert "extreme revolution" in next(ln for ln in text.splitlines() if "metric" in ln)
+    # an extreme equal to its mean is left blank
+    force = next(ln for ln in text.splitlines() if ln.endswith("  cutting_force_peak_n"))
+    assert force.split()[-3:] == ["3800", "N", "cutting_force_peak_n"]
+
+
+def test_the_orbit_label_evidence_is_printed():
+    result = _result(_metrics())
+    result.orbit_borderline, result.orbit_evidence = True, "max |mu| 0.999 ± 0.01 < 1"
+    text = single_run_text(hs.default_case(), result, choices=CHOICES)
+    assert "evidence of the orbit label: borderline: max |mu| 0.999 ± 0.01 < 1" in text
 
 
 def test_a_run_that_is_not_chipping_has_no_verdict():

@@ -8,7 +8,8 @@ verdict.
 * **Metrics**: one line each, grouped (:data:`METRIC_GROUPS`), in the display unit
   (pressures in kPa, :func:`~hammerstudy.report.common.display_unit`), with its 95 %
   interval only where it is not 0 (a motion without a period: a long-run mean) and its
-  most extreme revolution only where that differs from the mean; with the thesis's
+  most extreme revolution only where that differs from the mean (a column of its own);
+  with the thesis's
   nominal values, the thesis value and our error. Metrics that are 0 or not defined for
   this run (the regime shares of a working run, a periodic orbit's Lyapunov exponent)
   are named in one line; every metric is in ``metrics.json`` by its key.
@@ -129,8 +130,10 @@ def _scaled(value: Any, scale: float) -> float:
 def metric_lines(metrics: Mapping[str, float],
                  reference: Mapping[str, float] | None = None) -> tuple[list[str], list[str]]:
     """The grouped metric table and the names of the quiet metrics left out (0 or not
-    defined). With ``reference`` (the thesis's nominal values), its value and our
-    relative error beside ours."""
+    defined). A column ``extreme revolution`` holds a peak metric's most extreme
+    revolution where it differs from the mean (a period of several revolutions, a
+    motion without a period). With ``reference`` (the thesis's nominal values), its
+    value and our relative error beside ours."""
     companions = {m for m in metrics if m.endswith(_CI) and m[:-len(_CI)] in metrics}
     companions |= {m for m in metrics for e in _EXTREMES
                    if m.endswith(e) and m[:-len(e)] in metrics}
@@ -138,7 +141,6 @@ def metric_lines(metrics: Mapping[str, float],
     other = tuple(m for m in metrics if m not in companions and m not in grouped
                   and m not in IN_STEADY_STATE_LINE)
     groups = [*METRIC_GROUPS, *([("other", other)] if other else [])]
-    label_width = max(len(metric_info(m).label) for m in metrics) + 4
     rows, quiet = [], []
     for title, names in groups:
         block = []
@@ -153,31 +155,30 @@ def metric_lines(metrics: Mapping[str, float],
             unit, scale = display_unit(info.unit)
             ci = metrics.get(name + _CI, 0.0)
             ref = (reference or {}).get(name)
-            thesis = error = ""
+            thesis = error = extreme_text = ""
             if ref is not None and finite(value):
                 thesis, error = fmt_g(ref * scale), f"{100.0 * (value / ref - 1.0):+.1f} %"
-            block.append((info.label, fmt_pm(_scaled(value, scale), _scaled(ci, scale)),
-                          unit, thesis, error, name))
             for suffix in _EXTREMES:
                 extreme = metrics.get(name + suffix)
                 if finite(extreme) and finite(value) and not math.isclose(
                         float(extreme), float(value), rel_tol=1e-9, abs_tol=0.0):
-                    block.append((f"{info.label}, extreme revolution",
-                                  fmt_g(_scaled(extreme, scale)), unit, "", "", name + suffix))
+                    extreme_text = fmt_g(_scaled(extreme, scale))
+            block.append((info.label, fmt_pm(_scaled(value, scale), _scaled(ci, scale)),
+                          unit, extreme_text, thesis, error, name))
         if block:
             rows += [(title, None), *[(None, r) for r in block]]
     cells = [r for _, r in rows if r is not None]
-    widths = [max(len(c[i]) for c in cells) for i in range(5)]
-    widths[0] = max(widths[0], label_width - 4)
+    head = ("metric", "ours", "unit", "extreme revolution", "thesis", "error", "key")
+    show = [True, True, True, any(c[3] for c in cells), bool(reference), bool(reference), True]
+    widths = [max(len(c[i]) for c in [*cells, head]) for i in range(len(head))]
 
     def line(c: Sequence[str], indent: str = "    ") -> str:
-        first = widths[0] + 4 - len(indent)
-        text = f"{indent}{c[0]:{first}s}  {c[1]:>{widths[1]}s} {c[2]:{widths[2]}s}"
-        if reference:
-            text += f"  {c[3]:>{max(widths[3], 6)}s} {c[4]:>{max(widths[4], 7)}s}"
-        return f"{text}  {c[5]}"
+        parts = [f"{c[0]:{widths[0] + 4 - len(indent)}s}", f"{c[1]:>{widths[1]}s}",
+                 f"{c[2]:{widths[2]}s}", f"{c[3]:>{widths[3]}s}", f"{c[4]:>{widths[4]}s}",
+                 f"{c[5]:>{widths[5]}s}", c[6]]
+        return indent + "  ".join(p for p, keep in zip(parts, show, strict=True) if keep)
 
-    lines = [line(("metric", "ours", "unit", "thesis", "error", "key"), "  ")]
+    lines = [line(head, "  ")]
     for title, cell in rows:
         lines.append(f"  {title}" if cell is None else line(cell))
     return lines, quiet
@@ -190,7 +191,12 @@ def single_run_text(case: Case, result: SimulationResult, *,
     """The whole printout of one run (see the module doc); ``reference``: the thesis's
     nominal values, given when the case is the nominal one."""
     lines = what_ran_lines(case, choices or {}, overrides)
-    lines += ["", steady_state_line(result), ""]
+    lines += ["", steady_state_line(result)]
+    evidence = getattr(result, "orbit_evidence", "")
+    if evidence:
+        border = "borderline: " if getattr(result, "orbit_borderline", False) else ""
+        lines += wrap(f"evidence of the orbit label: {border}{evidence}", "")
+    lines.append("")
     table, quiet = metric_lines(result.metrics, reference)
     if reference:
         lines += wrap("Metrics beside the thesis's nominal case (Wang 2014, Tables 4.3-4.6 "
