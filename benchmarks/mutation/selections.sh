@@ -4,7 +4,7 @@
 PYTEST="python -m pytest -x -q -p no:cacheprovider --no-header -m 'not slow'"
 W=tests/test_wrong_answers.py
 declare -A SELECTION=(
-  [metrics-exposure]="tests/test_metrics.py $W::test_annex_c_closed_form_itself $W::test_blanching_years_follow_a8_not_a_hv $W::test_the_runs_blanching_years_are_annex_c_of_its_a8"
+  [metrics-exposure]="tests/test_metrics.py tests/test_exposure_verdicts.py $W::test_annex_c_closed_form_itself $W::test_blanching_years_follow_a8_not_a_hv $W::test_the_runs_blanching_years_are_annex_c_of_its_a8"
   [metrics-signal]="tests/test_metrics.py $W::test_filter_on_two_periods_gives_the_table_a2_factor"
   [metrics-weighting]="tests/test_metrics.py $W::test_filter_on_two_periods_gives_the_table_a2_factor"
   [metrics-stationarity]="tests/test_stationarity.py"
