@@ -554,3 +554,26 @@ def test_morris_report_units_and_regime_map(tmp_path):
     assert fig.axes[0].get_xlim()[0] == 0.0
     _assert_no_raw_keys(_figure_texts(fig))
     _close(fig)
+
+
+def test_borderline_rows_are_counted_per_orbit_label_and_dotted_on_the_map():
+    """regime_share_lines gives each orbit label's borderline rows and the share in one
+    sentence; the regime map dots them and names their number and share in its legend."""
+    from hammerstudy.report.common import regime_share_lines
+
+    frame = pd.DataFrame({
+        "status": ["ok"] * 4 + ["weak-regime", "failed"],
+        "regime": ["working"] * 4 + ["sealed", None],
+        "orbit": ["periodic", "periodic", "chaotic", "quasi_periodic", "neutral", None],
+        "orbit_borderline": [False, True, True, False, True, None],
+        "x": [0.0, 1.0, 2.0, 3.0, 4.0, 5.0], "y": [1.0, 0.0, 1.0, 0.0, 1.0, 0.0]})
+    text = "\n".join(regime_share_lines(frame))
+    assert "| borderline |" in text
+    assert re.search(r"`periodic` \| 2 \| 33 % \| 1 \|", text)
+    assert re.search(r"`quasi_periodic` \| 1 \| 17 % \| 0 \|", text)
+    assert "Borderline labels: 3 of 6 rows (50 %)" in text
+    fig = regime_map_figure(frame, "x", "y")
+    labels = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
+    assert "borderline label (3 runs, 50 %)" in labels
+    assert "| borderline |" not in "\n".join(regime_share_lines(
+        frame.drop(columns="orbit_borderline")))  # an older store: no column, no claim

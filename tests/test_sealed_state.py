@@ -270,16 +270,22 @@ def test_the_closure_margin_and_the_half_period_on_each_side():
 
 def test_a_transient_that_passed_near_another_orbit_is_borderline():
     """A shot at another period that came within NEAR_ORBIT_FACTOR tolerances of
-    converging: the basin may move with the tolerance; one farther away does not count."""
+    converging: the basin may move with the tolerance; one farther away, or at a divisor
+    or a multiple of the period, does not count."""
     from hammerstudy.sim.evidence import NEAR_ORBIT_FACTOR
     from hammerstudy.sim.orbit import Shot
 
     near = _steady("periodic", [0.5], period=3,
-                   shots=[Shot(1, False, 0.99 * NEAR_ORBIT_FACTOR * 1e-3)])
-    assert _evidence(near).borderline and "period-1 orbit" in _evidence(near).text
+                   shots=[Shot(2, False, 0.99 * NEAR_ORBIT_FACTOR * 1e-3)])
+    assert _evidence(near).borderline and "period-2 orbit" in _evidence(near).text
     far = _steady("periodic", [0.5], period=3,
-                  shots=[Shot(1, False, 1.01 * NEAR_ORBIT_FACTOR * 1e-3)])
+                  shots=[Shot(2, False, 1.01 * NEAR_ORBIT_FACTOR * 1e-3)])
     assert not _evidence(far).borderline
+    # a divisor or a multiple of the period meets the same orbit (the nominal period-4
+    # orbit passes within 1.2 tolerances of period 1: it is a modulation of it)
+    for other in (1, 6):
+        same = _steady("periodic", [0.5], period=3, shots=[Shot(other, False, 1e-3)])
+        assert not _evidence(same).borderline, other
     assert _evidence(_steady("periodic", [0.5], nonperiodic_transient_revs=64)).borderline
 
 

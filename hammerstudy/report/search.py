@@ -292,7 +292,8 @@ def write_search_report(
     factor_columns = [f"cfg.{f.name}" for f in run.factors]
     keep = ["sample_index", "run_id", *factor_columns, *objectives,
             *[m for m in ("cutting_force_peak_n", "blow_energy_j", "a8_m_s2",
-                          "time_to_limit_value_h", "regime", "orbit", "overrides")
+                          "time_to_limit_value_h", "regime", "orbit", "orbit_borderline",
+                          "orbit_evidence", "overrides")
               if m in front.columns and m not in objectives]]
     table = front[[c for c in keep if c in front.columns]]
     table.to_csv(root / "pareto.csv", index=False)
@@ -350,6 +351,8 @@ def write_search_report(
                     check = (f"ok ({100 * gap:.3f} %)" if agree[index]
                              else f"**differs by {100 * gap:.2f} %**")
             orbit = str(record.get("orbit", ""))
+            if record.get("orbit_borderline") is True:
+                orbit += " (borderline)"
             if int(record["sample_index"]) in noisy:
                 orbit += f" (within noise of trial {noisy[int(record['sample_index'])]})"
 
@@ -373,6 +376,12 @@ def write_search_report(
                 f"{metric_info(m).label} {fmt_pm(nominal[m], _ci(nominal.to_dict(), m))} "
                 f"{metric_info(m).unit}" for m in objectives) + "; "
                 + verdict_cell(nominal.to_dict()), ""]
+        border = [r for r in front.to_dict("records") if r.get("orbit_borderline") is True]
+        if border:
+            lines += [f"{len(border)} front design(s) have a borderline orbit label: the "
+                      "statistic that decided it lies within its error of a threshold, or "
+                      "the search met another attractor (`orbit_evidence` in "
+                      "`reports/pareto.parquet`).", ""]
         moving = [r for r in front.to_dict("records")
                   if str(r.get("orbit", "periodic")) not in PERIODIC_ORBITS]
         if moving:

@@ -51,6 +51,7 @@ from ..study.uncertainty_analysis import (
 )
 from .common import (
     REGIME_NAMES,
+    borderline_line,
     check_metrics,
     column_info,
     column_label,
@@ -247,6 +248,8 @@ def _label_section(frame: pd.DataFrame, n: int, conf_level: float) -> list[str]:
     lines += ["", *md_table(["orbit", "rows", "probability [CI]"],
                             [[orbit_name(k), int(r.rows), _prob(r.p, r.low, r.high)]
                              for k, r in table.iterrows()]), ""]
+    if "orbit_borderline" in frame.columns:
+        lines += [borderline_line(frame), ""]
     return lines
 
 

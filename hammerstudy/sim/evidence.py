@@ -39,9 +39,9 @@ HALVING_MARGIN = 3.0
 #: iterates cannot tell 0.96 from 1.0, and an orbit that close to losing its stability
 #: contracts so slowly (0.95 a map) that the tolerance decides where its search ends.
 MODULUS_MARGIN = 0.05
-#: A shot at another period whose residual came within this many orbit tolerances of
-#: converging passed near that orbit: the basin the transient ends in may then move
-#: with the tolerance.
+#: A shot at another period (not a divisor or a multiple of the orbit's) whose residual
+#: came within this many orbit tolerances of converging passed near that orbit: the
+#: basin the transient ends in may then move with the tolerance.
 NEAR_ORBIT_FACTOR = 10.0
 
 
@@ -79,15 +79,22 @@ def _passed_near(steady: SteadyState, orbit_tolerance: float) -> list[str]:
     that came close to converging, an unstable orbit, a non-periodic transient, a
     sealed state the leak drift left."""
     seen: list[str] = []
+    closest: dict[int, float] = {}  # period -> the closest a failed shot came
+    k = steady.period_revs
     for shot in steady.shots:
-        if shot.period_revs == steady.period_revs and steady.orbit != "unstable":
+        # a shot at a divisor or a multiple of the period meets the same orbit (the
+        # half-period test above judges a divisor)
+        related = k > 0 and (k % shot.period_revs == 0 or shot.period_revs % k == 0)
+        if related and steady.orbit != "unstable":
             continue
         if shot.converged and shot.max_modulus >= 1.0 and steady.orbit != "unstable":
             seen.append(f"an unstable period-{shot.period_revs} orbit nearby "
                         f"(|mu| {shot.max_modulus:.2f})")
         elif not shot.converged and shot.residual <= NEAR_ORBIT_FACTOR * orbit_tolerance:
-            seen.append(f"the transient passed within {shot.residual:.2g} of a "
-                        f"period-{shot.period_revs} orbit")
+            closest[shot.period_revs] = min(closest.get(shot.period_revs, math.inf),
+                                            shot.residual)
+    seen += [f"the transient passed within {residual:.2g} of a period-{k} orbit"
+             for k, residual in sorted(closest.items())]
     if steady.nonperiodic_transient_revs:
         seen.append(f"reached after a non-periodic transient of "
                     f"{steady.nonperiodic_transient_revs} revolutions")
