@@ -193,7 +193,7 @@ def test_the_member_is_the_drift_s_root_on_its_branch():
 def _steady(orbit: str, multipliers=(), error=0.0, residual=1e-4, period=1, **extra):
     from hammerstudy.sim.orbit import SteadyState
 
-    sections = np.zeros((max(period, 1), 3))
+    sections = np.arange(max(period, 1))[:, None] * np.ones(3)  # far apart: no sub-period
     return SteadyState(start="static", orbit=orbit, period_revs=period, residual=residual,
                        floquet_multipliers=np.asarray(multipliers, dtype=complex),
                        stable=True, state=np.zeros(3), sections=sections, record=None,

@@ -32,8 +32,9 @@ LYAPUNOV_MARGIN = 1.0
 #: A periodic orbit whose measured period closes to within this fraction of its
 #: threshold (``3 sim.orbit_tolerance``) is borderline against ``not_converged``.
 CLOSURE_MARGIN = 0.5
-#: An orbit of even period k whose sections k/2 apart lie within this many closure
-#: thresholds of each other is borderline against period k/2 (near a doubling).
+#: An orbit of period k whose sections d apart (d a proper divisor of k) all lie within
+#: this many closure thresholds of each other is borderline against period d (near a
+#: doubling).
 HALVING_MARGIN = 3.0
 #: The smallest error a Floquet modulus is credited with: an estimate from seven
 #: iterates cannot tell 0.96 from 1.0, and an orbit that close to losing its stability
@@ -132,11 +133,13 @@ def _label_evidence(steady: SteadyState, *, orbit_tolerance: float,
         if steady.residual > CLOSURE_MARGIN * threshold:
             borderline = True
         k = steady.period_revs
-        if k % 2 == 0 and steady.sections.shape[0] >= k:
-            half = scaled_norm(steady.sections[k // 2] - steady.sections[0], weights)
-            if half <= HALVING_MARGIN * threshold:
+        for d in (d for d in range(1, k) if k % d == 0 and steady.sections.shape[0] > d):
+            apart = max(scaled_norm(steady.sections[j + d] - steady.sections[j], weights)
+                        for j in range(steady.sections.shape[0] - d))
+            if apart <= HALVING_MARGIN * threshold:
                 borderline = True
-                text += f"; sections {k // 2} apart within {half:.2g} (near period {k // 2})"
+                text += f"; sections {d} apart within {apart:.2g} (near period {d})"
+                break
         selection = steady.sealed_selection
         if orbit == "neutral":
             if selection is None:
