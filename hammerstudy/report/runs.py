@@ -65,6 +65,9 @@ __all__ = [
     "run_of_store",
     "config_unit",
     "config_groups",
+    "config_sections",
+    "config_differences",
+    "format_delta",
     "format_value",
     "format_table",
     "format_sections",
@@ -546,13 +549,19 @@ def _field(column: str, group: str) -> str:
     return column[4:].partition(".")[2] if group != "other" else column[4:]
 
 
-def _config_lines(row: pd.Series, hav_kind: str | None) -> list[str]:
+def config_sections(row: pd.Series, hav_kind: str | None) -> list[tuple[str, list[list[str]]]]:
+    """One run's config values by group: ``[(heading, [[field, value, [unit]], ...]),
+    ...]``, the heading with the group's choice (``hav (adewusi_6dof_p75)``), values
+    as :func:`format_value` writes them; what ``runs show`` and the dashboard show."""
     columns = [c for c in config_columns(row.to_frame().T) if not _missing(row[c])]
-    sections = [(_group_heading(group, row),
-                 [[_field(c, group), format_value(row[c]), _bracket(config_unit(c, hav_kind))]
-                  for c in cols])
-                for group, cols in config_groups(columns).items()]
-    return format_sections(sections)
+    return [(_group_heading(group, row),
+             [[_field(c, group), format_value(row[c]), _bracket(config_unit(c, hav_kind))]
+              for c in cols])
+            for group, cols in config_groups(columns).items()]
+
+
+def _config_lines(row: pd.Series, hav_kind: str | None) -> list[str]:
+    return format_sections(config_sections(row, hav_kind))
 
 
 def format_run(run: Run) -> str:
@@ -728,6 +737,30 @@ def _format_delta(delta: float) -> str:
     return f"{delta:+.3g} %" if abs(delta) >= 0.01 else f"{delta:+.2e} %"
 
 
+def config_differences(a: Run, b: Run) -> list[list[str]]:
+    """The config values and group choices that differ between two runs:
+    ``[[key, A, B, [unit]], ...]`` (a choice as ``hav (choice)``), in column order;
+    what ``runs diff`` and the dashboard show."""
+    ra, rb = a.row, b.row
+    keys = list(dict.fromkeys(
+        [c for c in ra.index if c.startswith(("group.", "cfg."))]
+        + [c for c in rb.index if c.startswith(("group.", "cfg."))]))
+    rows = []
+    for k in keys:
+        if _same(ra.get(k), rb.get(k)):
+            continue
+        name = k[4:] if k.startswith("cfg.") else f"{k[6:]} (choice)"
+        unit = config_unit(k, a.hav_kind if a.hav_kind == b.hav_kind else None) \
+            if k.startswith("cfg.") else ""
+        rows.append([name, format_value(ra.get(k)), format_value(rb.get(k)), _bracket(unit)])
+    return rows
+
+
+def format_delta(delta: float) -> str:
+    """A metric's change in % as ``runs diff`` writes it (``+3.2 %``, ``n/a``)."""
+    return _format_delta(delta)
+
+
 def format_diff(a: Run, b: Run) -> str:
     """Two runs side by side: what they are, the config values that differ (with
     units) and every metric's change from A to B in %, largest first."""
@@ -744,19 +777,10 @@ def format_diff(a: Run, b: Run) -> str:
     if a.run_id == b.run_id:
         lines.append("(the same run id: the same configuration and package version)")
 
-    keys = list(dict.fromkeys(
-        [c for c in ra.index if c.startswith(("group.", "cfg."))]
-        + [c for c in rb.index if c.startswith(("group.", "cfg."))]))
-    differ = [k for k in keys if not _same(ra.get(k), rb.get(k))]
-    lines += ["", f"config: {len(differ)} " + ("value differs" if len(differ) == 1
-                                              else "values differ")]
-    if differ:
-        rows = []
-        for k in differ:
-            name = k[4:] if k.startswith("cfg.") else f"{k[6:]} (choice)"
-            unit = config_unit(k, a.hav_kind if a.hav_kind == b.hav_kind else None) \
-                if k.startswith("cfg.") else ""
-            rows.append([name, format_value(ra.get(k)), format_value(rb.get(k)), _bracket(unit)])
+    rows = config_differences(a, b)
+    lines += ["", f"config: {len(rows)} " + ("value differs" if len(rows) == 1
+                                            else "values differ")]
+    if rows:
         lines += format_table(rows, ["key", "A", "B", "unit"], right=(1, 2), indent="  ")
 
     deltas = metric_deltas(ra, rb)
