@@ -432,6 +432,9 @@ def main(argv: list[str] | None = None) -> int:
                              "the stores, e.g. outputs)")
         if not 0 <= args.port <= 65535:
             raise UsageError(f"--port {args.port}: must be in 0..65535")
+        if _plotly_path() is None:
+            raise UsageError("the pages draw with Plotly.js from the plotly package, which "
+                             "is not installed: pip install -e '.[dashboard]'")
         try:
             server = make_server(root, args.host, args.port, quiet=not args.log)
         except OSError as error:

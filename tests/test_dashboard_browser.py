@@ -1,0 +1,224 @@
+"""The live dashboard in a real browser: headless Chromium (Debian's ``chromium``;
+``.ci/run`` installs it when it is missing) driven by Playwright's Python API, the
+dashboard in this process on a free port, a real study running beside it.
+
+In order (the module's fixtures are shared): the page of a running study grows and
+shows an ETA; once the study has ended its Sobol' table is ``sobol_indices.csv``;
+clicking a row shows the run with the stored a_hw and its series simulated again; two
+rows compared show the factor that differs; every page's screenshot has content; a
+damaged part is a line on the page."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from hammerstudy.report.runs import format_value
+
+from conftest import ROOT, SHORT_DESIGN
+
+pytestmark = pytest.mark.slow
+
+CHROMIUM = "/usr/bin/chromium"
+#: The launch arguments of a headless Chromium that reaches nothing but this machine.
+CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic",
+                 "--no-first-run", "--disable-background-networking",
+                 "--disable-component-update", "--disable-sync"]
+STUDY = "s"
+
+
+def _wait(what: str, ready, timeout: float = 120.0, every: float = 0.25):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        value = ready()
+        if value:
+            return value
+        time.sleep(every)
+    raise AssertionError(f"timed out after {timeout:.0f} s waiting for {what}")
+
+
+@pytest.fixture(scope="module")
+def browser():
+    if not os.path.exists(CHROMIUM):
+        if os.environ.get("CI"):
+            pytest.fail(f"{CHROMIUM} is missing: .ci/run installs Debian's chromium")
+        pytest.skip(f"{CHROMIUM} is missing (apt-get install -y chromium)")
+    sync_api = pytest.importorskip("playwright.sync_api")
+    profile = tempfile.mkdtemp(prefix="hammerstudy-chromium-")
+    with sync_api.sync_playwright() as p:
+        context = p.chromium.launch_persistent_context(
+            profile, executable_path=CHROMIUM, headless=True, args=CHROMIUM_ARGS,
+            viewport={"width": 1280, "height": 1000})
+        yield context
+        context.close()
+    shutil.rmtree(profile, ignore_errors=True)
+
+
+def _serve(root: Path):
+    from hammerstudy.app.dashboard import make_server
+
+    server = make_server(root, port=0)
+    threading.Thread(target=server.serve_forever, kwargs={"poll_interval": 0.1},
+                     daemon=True).start()
+    return server, f"http://127.0.0.1:{server.server_address[1]}/"
+
+
+@pytest.fixture(scope="module")
+def live(tmp_path_factory):
+    """A small Sobol' study (2 factors, N = 16: 64 rows, one worker, each row 0.1 s
+    slower) started in the background, and the dashboard over its store directory."""
+    base = tmp_path_factory.mktemp("live")
+    design = base / "short_design.yaml"
+    design.write_text(SHORT_DESIGN)
+    stores = base / "studies"
+    stores.mkdir()
+    command = [sys.executable, "-m", "hammerstudy", "study=sobol", f"study.design={design}",
+               "study.n=16", f"study.name={STUDY}", f"study.store_dir={stores}",
+               "study.progress=false", "study.n_jobs=1", f"hydra.run.dir={base}/run"]
+    env = dict(os.environ, HAMMERSTUDY_FAULTS="slow@*")
+    log = open(base / "study.log", "w")  # noqa: SIM115 - closed at teardown
+    process = subprocess.Popen(command, cwd=ROOT, env=env, stdout=log, stderr=subprocess.STDOUT)
+    server, url = _serve(stores)
+    yield type("Live", (), {"process": process, "root": stores, "store": stores / STUDY,
+                            "url": url, "log": base / "study.log"})
+    if process.poll() is None:
+        process.kill()
+        process.wait(timeout=30)
+    log.close()
+    server.shutdown()
+    server.server_close()
+
+
+def _stored(page) -> int:
+    return int(page.get_attribute("#rows-count", "data-stored"))
+
+
+def _not_blank(png: bytes) -> None:
+    """The screenshot differs from the page background in a good share of its pixels and
+    has more than a few colours: something was drawn."""
+    import io
+
+    from PIL import Image
+
+    image = np.asarray(Image.open(io.BytesIO(png)).convert("RGB")).reshape(-1, 3)
+    background = image[0]
+    differs = np.any(image != background, axis=1).mean()
+    colours = len(np.unique(image[::7], axis=0))
+    assert differs > 0.03 and colours > 20, (differs, colours)
+
+
+def test_a_running_study_page_grows_and_shows_its_eta(browser, live):
+    parts = live.store / "parts"
+    _wait("the study's first part", lambda: parts.is_dir() and any(parts.glob("part-*.parquet")),
+          timeout=180)
+    page = browser.new_page()
+    page.goto(f"{live.url}#/study?store={STUDY}")
+    page.wait_for_selector("#rows-count")
+    first = _stored(page)
+    assert first < 64, "the study ended before the page was read: make it longer"
+    _wait("more rows on the page", lambda: _stored(page) > first, timeout=60)
+    assert live.process.poll() is None or _stored(page) > first
+    eta = _wait("the ETA", lambda: (page.text_content("#eta") or "").strip() not in ("", "—")
+                and page.text_content("#eta"), timeout=60)
+    assert "s" in eta  # "12 s", "1 min 5 s"
+    assert page.get_attribute("[data-state]", "data-state") == "running"
+    _not_blank(page.screenshot(full_page=True))
+    page.close()
+
+
+def test_after_the_study_its_sobol_table_is_sobol_indices_csv(browser, live):
+    assert live.process.wait(timeout=600) == 0, live.log.read_text()[-2000:]
+    csv = live.store / "sobol_indices.csv"
+    assert csv.is_file()
+    page = browser.new_page()
+    page.goto(f"{live.url}#/study?store={STUDY}")
+    page.wait_for_selector("[data-state=finished]", timeout=60_000)
+    page.wait_for_selector("#sobol-table tr[data-metric]", state="attached", timeout=60_000)
+    shown = pd.DataFrame(page.eval_on_selector_all(
+        "#sobol-table tr[data-metric]",
+        """rows => rows.map(r => ({metric: r.dataset.metric, factor: r.dataset.factor,
+             S1: +r.dataset.s1, S1_conf: +r.dataset.s1Conf, ST: +r.dataset.st,
+             ST_conf: +r.dataset.stConf}))"""))
+    expected = pd.read_csv(csv)
+    assert len(shown) == len(expected)
+    merged = expected.merge(shown, on=["metric", "factor"], suffixes=("", "_page"))
+    assert len(merged) == len(expected)
+    for column in ("S1", "S1_conf", "ST", "ST_conf"):
+        np.testing.assert_allclose(merged[f"{column}_page"], merged[column], rtol=1e-12,
+                                   atol=0, err_msg=column)
+    verdicts = page.eval_on_selector_all("#sobol-verdicts tr[data-metric]",
+                                         "rows => rows.map(r => r.dataset.metric)")
+    assert set(verdicts) == set(expected["metric"])
+    page.close()
+
+
+def test_clicking_a_run_shows_its_stored_a_hw_and_its_series(browser, live):
+    from hammerstudy import results
+
+    frame = results.load(live.store)
+    page = browser.new_page()
+    page.goto(f"{live.url}#/study?store={STUDY}")
+    page.wait_for_selector("#rows-table tr[data-run]")
+    run_id = page.get_attribute("#rows-table tr[data-run] >> nth=2", "data-run")
+    page.click("#rows-table tr[data-run] >> nth=2")
+    cell = page.wait_for_selector("#run-metrics tr[data-metric=handle_acc_hw_rms_m_s2]")
+    stored = frame.loc[frame["run_id"] == run_id, "handle_acc_hw_rms_m_s2"].iloc[0]
+    assert float(cell.get_attribute("data-value")) == stored
+    assert cell.query_selector(".value").text_content() == format_value(stored)
+    assert run_id in page.text_content("h1")
+    page.wait_for_selector("#series .plot .main-svg", timeout=180_000)
+    assert "the stored run" in page.text_content("#series")
+    _not_blank(page.screenshot(full_page=True))
+    page.close()
+
+
+def test_two_runs_side_by_side_show_the_changed_factor(browser, live):
+    page = browser.new_page()
+    page.goto(f"{live.url}#/study?store={STUDY}")
+    page.wait_for_selector("#rows-table tr[data-run]")
+    page.click("#rows-table tr[data-run] >> nth=0 >> button")
+    page.wait_for_selector("#rows-table tr[data-run] >> nth=1 >> button:text('B')")
+    page.click("#rows-table tr[data-run] >> nth=1 >> button")
+    page.wait_for_selector("#diff-config")
+    keys = page.eval_on_selector_all("#diff-config tr[data-key]",
+                                     "rows => rows.map(r => r.dataset.key)")
+    assert set(keys) & {"tool.orifice_diameter_m", "tool.mass_striker_kg"}, keys
+    assert page.query_selector_all("#diff-metrics tr[data-metric]")
+    _not_blank(page.screenshot(full_page=True))
+    page.goto(live.url)
+    page.wait_for_selector(f"tr[data-store={STUDY}]")
+    _not_blank(page.screenshot(full_page=True))
+    page.close()
+
+
+def test_a_damaged_part_is_a_line_on_the_page(browser, live, tmp_path):
+    root = tmp_path / "outputs"
+    shutil.copytree(live.store, root / STUDY)
+    damaged = root / STUDY / "parts" / "part-99990101T000000000000-1-deadbeef.parquet"
+    damaged.parent.mkdir(exist_ok=True)
+    damaged.write_bytes(b"PAR1 half a file")
+    server, url = _serve(root)
+    try:
+        page = browser.new_page()
+        errors: list[str] = []
+        page.on("pageerror", lambda error: errors.append(str(error)))
+        page.goto(f"{url}#/study?store={STUDY}")
+        line = page.wait_for_selector("#problems .problem")
+        assert damaged.name in line.text_content()
+        assert _stored(page) == 64  # the other files' rows are shown
+        page.wait_for_selector("#rows-table tr[data-run]")
+        assert errors == []
+        page.close()
+    finally:
+        server.shutdown()
+        server.server_close()
