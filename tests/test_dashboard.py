@@ -175,9 +175,9 @@ def test_path_traversal_is_404_and_reads_nothing(server, tree, monkeypatch, path
     read: list[str] = []
     real = watch.read_parquet_file
 
-    def spy(p):
+    def spy(p, *args):
         read.append(os.path.realpath(p))
-        return real(p)
+        return real(p, *args)
 
     monkeypatch.setattr(watch, "read_parquet_file", spy)
     status, body = _get(server, path.format(outside=tree.outside))
@@ -238,7 +238,8 @@ def test_a_live_store_reads_what_is_new_and_survives_a_collect(tmp_path, monkeyp
     assert live.snapshot().table.num_rows == 10
     read: list[str] = []
     real = watch.read_parquet_file
-    monkeypatch.setattr(watch, "read_parquet_file", lambda p: read.append(Path(p).name) or real(p))
+    monkeypatch.setattr(watch, "read_parquet_file",
+                        lambda p, *a: read.append(Path(p).name) or real(p, *a))
     assert live.snapshot().table.num_rows == 10 and read == []  # nothing new: nothing read
     RunStore(root).write_part(_records("s", 10, 5))
     assert live.snapshot().table.num_rows == 15 and len(read) == 1  # only the new part

@@ -102,11 +102,15 @@ class _Entry:
 
     path: Path
     live: Any
+    #: held while the store is read (short), and while its analysis is computed (long)
     lock: threading.Lock = field(default_factory=threading.Lock)
+    analysis_lock: threading.Lock = field(default_factory=threading.Lock)
     analysis: dict | None = None
     analysed_keys: Any = None
     analysed_at: float = 0.0
     analysis_cost_s: float = 0.0
+    #: whether the columns to read were chosen (from the study's plan)
+    columns_chosen: bool = False
 
 
 class Dashboard:
@@ -160,8 +164,15 @@ class Dashboard:
         from ..report.runs import store_kind
         from ..study.watch import check_factors, study_plan, study_progress
 
+        from ..report.live import live_columns
+        from ..study.watch import parse_config
+
         entry = self._entry(name)
         with entry.lock:
+            if not entry.columns_chosen:  # the plan, from the provenance alone
+                config = parse_config(entry.live.peek_provenance().get("config_yaml"))
+                entry.live.set_columns(live_columns(study_plan(config)))
+                entry.columns_chosen = bool(config)
             snapshot = entry.live.snapshot()
         frame = snapshot.frame
         ids = sorted({str(s) for s in frame["study_id"].dropna()}) if len(frame) else []
@@ -171,6 +182,15 @@ class Dashboard:
             plan.kind, plan.planned = "single", 1
         progress = study_progress(snapshot, plan.planned, now=time.time())
         return entry, snapshot, plan, progress, kind
+
+    def warm(self) -> None:
+        """Read every store once (in the background at start, so that the first page
+        does not wait for the first reading of a large store)."""
+        for name in self.store_names():
+            try:
+                self._read(name)
+            except (NotFound, OSError):
+                continue
 
     # -- what the pages ask for
 
@@ -203,7 +223,7 @@ class Dashboard:
 
         entry, snapshot, plan, progress, _ = self._read(name)
         keys = (snapshot.files, snapshot.table.num_rows, snapshot.newest_write)
-        with entry.lock:
+        with entry.analysis_lock:  # not the reading lock: the page's other answers go on
             now = time.monotonic()
             due = entry.analysed_at + entry.analysis_cost_s / ANALYSIS_SHARE
             fresh = entry.analysis is not None and (
@@ -243,8 +263,14 @@ class Dashboard:
         hits = frame[frame["run_id"].astype(str) == run_id]
         if hits.empty:
             raise NotFound(run_id)
-        store = Store(self._entries[name].path, frame, snapshot.provenance, kind)
-        return Run(store, hits.iloc[-1])
+        entry = self._entries[name]
+        with entry.lock:  # the row with every column, not only those the study page reads
+            from ..study.store import to_frame
+
+            whole = to_frame(entry.live.full_rows(run_id))
+        row = whole.iloc[-1] if len(whole) else hits.iloc[-1]
+        store = Store(entry.path, frame, snapshot.provenance, kind)
+        return Run(store, row)
 
     def run(self, name: str, run_id: str | None) -> dict:
         from ..report.live_run import run_page
@@ -443,6 +469,11 @@ def main(argv: list[str] | None = None) -> int:
     except UsageError as error:
         print(f"{PROG}: error: {error}", file=sys.stderr)
         return 2
+    # what every answer needs, imported before the first request rather than during it
+    import matplotlib.colors  # noqa: F401
+
+    from ..report import live, live_run  # noqa: F401
+    threading.Thread(target=server.RequestHandlerClass.dashboard.warm, daemon=True).start()
     host, port = server.server_address[:2]
     shown = f"[{host}]" if ":" in str(host) else host
     print(f"serving the stores under {root} at http://{shown}:{port}/ (read-only; Ctrl-C "

@@ -50,7 +50,7 @@ from .common import (
     working_mask,
 )
 
-__all__ = ["overview", "analyses", "rows_page", "ANALYSES", "BORDERLINE", "EVIDENCE",
+__all__ = ["overview", "analyses", "rows_page", "live_columns", "ANALYSES", "BORDERLINE", "EVIDENCE",
            "jsonable", "css_colour", "ROW_PAGE", "KEY_METRICS", "MAP_ROWS"]
 
 #: The row columns of the orbit check's borderline verdict and its evidence (added to the
@@ -159,6 +159,33 @@ def overview(path: str, kind_of_store: str, snapshot: StoreSnapshot, plan: Study
         "borderline": _borderline(frame),
         "conf_level": conf,
     })
+
+
+def live_columns(plan: StudyPlan) -> Callable[[str], bool] | None:
+    """The columns the study page needs of every row, when the plan tells: the labels,
+    the group choices, the factors, the rows table's metrics and those the kind's
+    analysis reads (its outputs, A(8), the objectives and constraints), each with its
+    ``_ci95``. None (every column) without factors: a sweep's rows table shows the
+    config values that vary, which only all of them tell. A run's page reads its row
+    whole (:meth:`~hammerstudy.study.watch.LiveStore.full_rows`)."""
+    if not plan.factors:
+        return None
+    from .design import DEFAULT_OUTPUT, EXTRA_OUTPUTS
+    from .uncertainty import EXPOSURE_METRIC
+
+    metrics = {*KEY_METRICS, DEFAULT_OUTPUT, *EXTRA_OUTPUTS, EXPOSURE_METRIC}
+    study_file = plan.study_file
+    if study_file is not None:
+        metrics.update(study_file.outputs)
+        metrics.update(o.metric for o in study_file.objectives)
+        metrics.update(c.left for c in study_file.constraints)
+    metrics |= {f"{m}_ci95" for m in metrics}
+    keep = {f"cfg.{f}" for f in plan.factors} | metrics | {BORDERLINE, EVIDENCE, "variant"}
+
+    def wanted(name: str) -> bool:
+        return name in keep or name.startswith("group.")
+
+    return wanted
 
 
 # --------------------------------------------------------------------------- analyses

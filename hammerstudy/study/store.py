@@ -108,7 +108,7 @@ import platform
 import subprocess
 import time
 import uuid
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from functools import lru_cache
 from pathlib import Path
 
@@ -491,11 +491,14 @@ def _unify(tables: Sequence[pa.Table]) -> pa.Table:
     order = _ordered(target)
     unified = []
     for table in tables:
+        # by position: a lookup by name scans the table's names, which made unifying the
+        # hundreds of parts of a running study quadratic in its columns
+        position = {n: i for i, n in enumerate(table.column_names)}
         columns = []
         for name in order:
             kind = target[name]
-            if name in table.column_names:
-                column = table[name]
+            if name in position:
+                column = table.column(position[name])
                 if column.type != kind:
                     column = pc.cast(column, kind) if not pa.types.is_null(column.type) else \
                         pa.nulls(len(table), type=kind)
@@ -570,13 +573,18 @@ def _check_metadata(path: Path, schema: pa.Schema) -> dict[str, str]:
     return meta
 
 
-def read_parquet_file(path: str | os.PathLike) -> pa.Table:
-    """One run-store file as an Arrow table (schema metadata kept). A file that is not
-    Parquet, or Parquet without the hammerstudy marker, raises :class:`StoreError`
-    (one line, naming the file)."""
+def read_parquet_file(path: str | os.PathLike,
+                      columns: Callable[[str], bool] | None = None) -> pa.Table:
+    """One run-store file as an Arrow table (schema metadata kept); with ``columns``, only
+    the columns it keeps (the core columns always: a reader that needs a few columns of
+    many parts reads a fraction of each). A file that is not Parquet, or Parquet without
+    the hammerstudy marker, raises :class:`StoreError` (one line, naming the file)."""
     path = Path(path)
     try:
-        table = pq.read_table(path)
+        with pq.ParquetFile(path) as handle:  # the footer parsed once, for both
+            names = None if columns is None else [
+                n for n in handle.schema_arrow.names if n in CORE_SCHEMA.names or columns(n)]
+            table = handle.read(columns=names)
     except FileNotFoundError:
         raise
     except (pa.ArrowException, OSError) as exc:

@@ -29,13 +29,14 @@ from __future__ import annotations
 import datetime as _dt
 import math
 import os
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import pandas as pd
 import pyarrow as pa
+import pyarrow.compute as pc
 import yaml
 
 from .store import (
@@ -44,6 +45,7 @@ from .store import (
     RunStore,
     StoreError,
     combine,
+    read_metadata,
     read_parquet_file,
     strip_prefix,
     to_frame,
@@ -132,16 +134,55 @@ def _relative(root: Path, path: Path) -> str:
 
 class LiveStore:
     """A store directory read again and again, each file once (see the module
-    docstring). Not thread-safe: give each thread its own, or hold a lock."""
+    docstring). ``columns`` (:meth:`set_columns`) keeps only some columns of every file
+    (the core columns always): what a reader of many parts needs, while
+    :meth:`full_rows` reads one run's row with every column. Not thread-safe: give each
+    thread its own, or hold a lock."""
 
-    def __init__(self, root: str | os.PathLike) -> None:
+    def __init__(self, root: str | os.PathLike,
+                 columns: Callable[[str], bool] | None = None) -> None:
         self.root = Path(root)
         self._store = RunStore(self.root)
+        self._columns = columns
         # name -> (file key, table or the problem line)
         self._files: dict[str, tuple[tuple, pa.Table | str]] = {}
         self._combined: pa.Table | None = None  # every readable file's rows, not deduplicated
         self._combined_names: tuple[str, ...] = ()
         self._last: StoreSnapshot | None = None
+
+    def set_columns(self, columns: Callable[[str], bool] | None) -> None:
+        """Keep only the columns ``columns`` keeps from now on (every file is read
+        again on the next :meth:`snapshot` when it changes)."""
+        if columns is not self._columns:
+            self._columns = columns
+            self._files.clear()
+            self._combined, self._combined_names, self._last = None, (), None
+
+    def peek_provenance(self) -> dict[str, str]:
+        """The provenance of ``results.parquet`` (else of the newest part) from its
+        schema alone, without reading rows; ``{}`` when no file has one."""
+        listing = self._listing()
+        collected = [path for name, path, _, _ in listing if name == RESULTS_FILE]
+        parts = [path for name, path, _, _ in listing if name != RESULTS_FILE]
+        for path in [*collected, *reversed(parts)]:
+            try:
+                return strip_prefix(read_metadata(path))
+            except (StoreError, FileNotFoundError):
+                continue
+        return {}
+
+    def full_rows(self, run_id: str) -> pa.Table:
+        """Every row stored under ``run_id``, with all its columns, deduplicated (the
+        files that hold it are read whole)."""
+        tables = []
+        for name, (_, table) in list(self._files.items()):
+            if isinstance(table, pa.Table) and pc.any(pc.equal(table["run_id"], run_id)).as_py():
+                try:
+                    whole = read_parquet_file(self.root / name)
+                except (StoreError, FileNotFoundError):
+                    continue
+                tables.append(whole.filter(pc.equal(whole["run_id"], run_id)))
+        return combine(tables) if tables else combine([])
 
     def _listing(self) -> list[tuple[str, Path, tuple, float]]:
         for _attempt in range(20):
@@ -174,7 +215,7 @@ class LiveStore:
                 continue
             changed = changed or known is not None
             try:
-                table: pa.Table | str = read_parquet_file(path)
+                table: pa.Table | str = read_parquet_file(path, self._columns)
             except FileNotFoundError:
                 continue  # gone since the listing: its rows are in results.parquet now
             except StoreError as error:  # the line names the file: keep the reason only

@@ -8,6 +8,26 @@ const ANALYSIS_MS = 10000;   // a study's analysis (the server throttles it furt
 let timers = [];
 let pickedForDiff = null;    // {store, run} chosen as A for a comparison
 
+// Plotly.js (4.8 MB, seconds to compile on a busy machine) is loaded when the first plot
+// is drawn, not with the page: the tables show at once, and the plots follow.
+let plotly = null;
+function loadPlotly() {
+  if (!plotly) plotly = new Promise(resolve => {
+    const script = document.createElement("script");
+    script.src = "/static/plotly.min.js";
+    script.addEventListener("load", () => resolve(window.Plotly));
+    script.addEventListener("error", () => resolve(null));
+    document.head.append(script);
+  });
+  return plotly;
+}
+function plot(div, traces, layout) {
+  loadPlotly().then(P => {
+    if (!P) { div.replaceChildren(el("p", {class: "problem", text: "Plotly.js did not load: no plot"})); return; }
+    P.react(div, traces, layout);
+  });
+}
+
 function el(tag, attrs, ...children) {
   const node = document.createElement(tag);
   for (const [k, v] of Object.entries(attrs || {})) {
@@ -50,8 +70,11 @@ async function api(path, params) {
   return body;
 }
 
+let generation = 0;          // one per page shown: a late answer of a page left does nothing
 function every(ms, fn) {
-  const tick = () => { if (!document.hidden) fn().catch(showError); };
+  const mine = generation;
+  if (mine !== generation) return;
+  const tick = () => { if (!document.hidden && mine === generation) fn().catch(showError); };
   tick();
   timers.push(setInterval(tick, ms));
 }
@@ -182,14 +205,13 @@ function sobolPanel(p, box) {
     const rows = p.table.filter(r => r.metric === select.value);
     const names = rows.map(r => r.factor_label || r.factor);
     const clip = v => v === null ? null : Math.max(0, Math.min(1, v));
-    Plotly.react(chart, [
+    plot(chart, [
       {type: "bar", name: "S1", x: names, y: rows.map(r => clip(r.S1)),
        error_y: {type: "data", array: rows.map(r => r.S1_conf)}},
       {type: "bar", name: "ST", x: names, y: rows.map(r => clip(r.ST)),
        error_y: {type: "data", array: rows.map(r => r.ST_conf)}}],
       {barmode: "group", margin: {t: 30, b: 120}, yaxis: {title: {text: "index (clipped to [0, 1])"}, range: [0, 1.1]},
-       title: {text: "Sobol' indices with 95 % bootstrap CIs", font: {size: 13}}},
-      {displaylogo: false, responsive: true});
+       title: {text: "Sobol' indices with 95 % bootstrap CIs", font: {size: 13}}});
   };
   select.addEventListener("change", draw);
   setTimeout(draw, 0);
@@ -213,7 +235,7 @@ function paretoPanel(p) {
   if (p.wait) return el("p", {class: "muted", text: p.wait});
   const [ox, oy] = p.objectives;
   const chart = el("div", {class: "plot", id: "pareto-chart"});
-  if (oy) setTimeout(() => Plotly.react(chart, [
+  if (oy) setTimeout(() => plot(chart, [
     {type: "scattergl", mode: "markers", name: "trials", x: p.trials.map(t => t[ox.metric]),
      y: p.trials.map(t => t[oy.metric]), marker: {color: "#98a2b3", size: 6}},
     {type: "scatter", mode: "markers+lines", name: "Pareto front", x: p.front.map(t => t[ox.metric]),
@@ -222,7 +244,7 @@ function paretoPanel(p) {
      text: p.front.map(t => p.within_noise[t.sample_index] !== undefined ?
        `trial ${t.sample_index}: may be dominated within the noise by ${p.within_noise[t.sample_index]}` : `trial ${t.sample_index}`)}],
     {margin: {t: 30}, xaxis: {title: {text: `${ox.label} (${ox.direction})`}},
-     yaxis: {title: {text: `${oy.label} (${oy.direction})`}}}, {displaylogo: false, responsive: true}), 0);
+     yaxis: {title: {text: `${oy.label} (${oy.direction})`}}}), 0);
   return el("div", {}, el("p", {text: `${p.front.length} designs on the front of ${p.trials.length} trials that ran ` +
     "(orange: another front design may dominate it within the noise)"}), chart);
 }
@@ -258,9 +280,9 @@ function regimeMapPanel(p) {
       x: idx.map(i => pts.x[i]), y: idx.map(i => pts.y[i]),
       marker: {size: 13, symbol: "diamond-open", color: "#101828"}});
   }
-  setTimeout(() => Plotly.react(chart, traces, {margin: {t: 20},
+  setTimeout(() => plot(chart, traces, {margin: {t: 20},
     xaxis: {title: {text: p.x.label}}, yaxis: {title: {text: p.y.label}}},
-    {displaylogo: false, responsive: true}), 0);
+    ), 0);
   return el("div", {}, el("p", {class: "muted", text: `${p.shown} of ${p.of} rows; the axes are the two factors ` +
     "whose values differ most between the working runs and the others (KS distance); rings: motions without a period"}), chart);
 }
@@ -331,10 +353,17 @@ function studyPage(page, params) {
     const data = await api("rows", q);
     replace("rows", rowsTable(store, state, data, () => loadRows().catch(showError)));
   };
-  every(POLL_MS, async () => { replace("overview", renderOverview(await api("overview", {store}))); clearError(); await loadRows(); });
-  every(ANALYSIS_MS, async () => {
-    const box = document.getElementById("analysis");
-    replace("analysis", renderAnalysis(await api("analysis", {store}), box));
+  let analysing = false;  // the analysis is asked for once the page shows the rows
+  const mine = generation;
+  every(POLL_MS, async () => {
+    const [overview] = await Promise.all([api("overview", {store}), loadRows()]);
+    replace("overview", renderOverview(overview)); clearError();
+    if (!analysing && mine === generation) {
+      analysing = true;
+      every(ANALYSIS_MS, async () => {
+        replace("analysis", renderAnalysis(await api("analysis", {store}), document.getElementById("analysis")));
+      });
+    }
   });
 }
 
@@ -391,9 +420,9 @@ async function runPage(page, params) {
       (agree ? ", the stored run" : ": differs from the stored row (another package version?)")}),
     el("div", {class: "grid2"}, s.traces.map(tr => {
       const div = el("div", {class: "plot"});
-      setTimeout(() => Plotly.react(div, [{type: "scattergl", mode: "lines", x: s.t_s, y: tr.y, name: tr.label}],
+      setTimeout(() => plot(div, [{type: "scattergl", mode: "lines", x: s.t_s, y: tr.y, name: tr.label}],
         {margin: {t: 30}, title: {text: tr.label, font: {size: 13}}, xaxis: {title: {text: "time in the period [s]"}},
-         yaxis: {title: {text: `${tr.label} [${tr.unit}]`}}}, {displaylogo: false, responsive: true}), 0);
+         yaxis: {title: {text: `${tr.label} [${tr.unit}]`}}}), 0);
       return div;
     })));
 }
@@ -426,6 +455,7 @@ async function diffPage(page, params) {
 async function route() {
   timers.forEach(clearInterval);
   timers = [];
+  generation++;
   const page = document.getElementById("page");
   const hash = location.hash.replace(/^#\/?/, "");
   const [name, query] = hash.split("?");
