@@ -45,6 +45,8 @@ CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic"
                  "--disable-component-update", "--disable-sync"]
 TARGET_OPEN_S = 2.0
 TARGET_SLOWDOWN = 0.02
+#: ``poll``: the CPU after this long [s] is what polling takes, without opening the page
+WARM_S = 30.0
 
 
 def _dashboard(root: Path) -> tuple[subprocess.Popen, str]:
@@ -191,19 +193,59 @@ def _cpu_seconds(match: str) -> float:
     return total
 
 
-def _study(store_dir: Path, args) -> float:
-    """Run the study into ``store_dir``; the span of its rows [s]."""
+def _study(store_dir: Path, args, during=None) -> float:
+    """Run the study into ``store_dir`` (calling ``during(process)`` while it runs); the
+    span of its rows [s]."""
     from hammerstudy import results
 
     command = [sys.executable, "-m", "hammerstudy", "study=sobol",
                f"study.design={args.design}", f"study.n={args.n}", "study.name=poll",
                f"study.store_dir={store_dir}", "study.progress=false", "study.n_jobs=2",
                f"hydra.run.dir={store_dir}/run"]
-    subprocess.run(command, cwd=ROOT, check=True, capture_output=True)
+    process = subprocess.Popen(command, cwd=ROOT, stdout=subprocess.DEVNULL,
+                               stderr=subprocess.DEVNULL)
+    if during is not None:
+        during(process)
+    if process.wait() != 0:
+        raise SystemExit(f"the study failed: {' '.join(command)}")
     frame = results.load(store_dir / "poll")
     start = (frame["finished_at"] - frame["wall_time_s"].map(
         lambda s: __import__("pandas").Timedelta(seconds=s))).min()
     return (frame["finished_at"].max() - start).total_seconds()
+
+
+def _watched_study(p, store_dir: Path, args) -> tuple[float, tuple[float, ...]]:
+    """The study run with the dashboard and a browser on its page: its rows' span and
+    (CPU-s, s) of the dashboard and the browser over the study and after WARM_S."""
+    process, url = _dashboard(store_dir)
+    profile = tempfile.mkdtemp(prefix="bench-poll-chromium-")
+    context = _browser(p, profile)
+    page = context.new_page()
+    page.goto(f"{url}#/study?store=poll")
+
+    def used() -> float:
+        return _cpu_seconds(profile) + _cpu_seconds(f"dashboard {store_dir}")
+
+    marks: list[tuple[float, float]] = []
+
+    def during(study: subprocess.Popen) -> None:
+        # after WARM_S the page has loaded, Plotly.js included: from then on only what
+        # polling costs
+        marks.append((time.perf_counter(), used()))
+        while study.poll() is None:
+            if len(marks) == 1 and time.perf_counter() - marks[0][0] > WARM_S:
+                marks.append((time.perf_counter(), used()))
+            time.sleep(0.5)
+        marks.append((time.perf_counter(), used()))
+
+    try:
+        span = _study(store_dir, args, during)
+    finally:
+        context.close()
+        _stop(process)
+        shutil.rmtree(profile, ignore_errors=True)
+    (t0, c0), (t1, c1), (t2, c2) = marks[0], marks[1], marks[-1]
+    return span, (c2 - c0, t2 - t0, c2 - c1, t2 - t1)
 
 
 def bench_poll(args) -> None:
@@ -211,7 +253,7 @@ def bench_poll(args) -> None:
 
     base = Path(tempfile.mkdtemp(prefix="bench-poll-"))
     spans: dict[bool, list[float]] = {False: [], True: []}
-    cpu: list[tuple[float, float]] = []
+    cpu: list[tuple[float, ...]] = []
     try:
         with sync_playwright() as p:
             for k in range(args.rounds):
@@ -221,34 +263,28 @@ def bench_poll(args) -> None:
                     if not watched:
                         spans[False].append(_study(store_dir, args))
                         continue
-                    process, url = _dashboard(store_dir)
-                    profile = tempfile.mkdtemp(prefix="bench-poll-chromium-")
-                    context = _browser(p, profile)
-                    page = context.new_page()
-                    page.goto(f"{url}#/study?store=poll")
-                    before = _cpu_seconds(profile) + _cpu_seconds(f"dashboard {store_dir}")
-                    started = time.perf_counter()
-                    spans[True].append(_study(store_dir, args))
-                    elapsed = time.perf_counter() - started
-                    used = _cpu_seconds(profile) + _cpu_seconds(f"dashboard {store_dir}") - before
-                    cpu.append((used, elapsed))
-                    context.close()
-                    _stop(process)
-                    shutil.rmtree(profile, ignore_errors=True)
+                    span, used = _watched_study(p, store_dir, args)
+                    spans[True].append(span)
+                    cpu.append(used)
                 print(f"round {k + 1}: alone {spans[False][-1]:.1f} s, watched "
                       f"{spans[True][-1]:.1f} s (load {load_average()})", flush=True)
     finally:
         shutil.rmtree(base, ignore_errors=True)
     alone, watched = statistics.median(spans[False]), statistics.median(spans[True])
     ratios = [w / a for w, a in zip(spans[True], spans[False], strict=True)]
-    share = sum(u for u, _ in cpu) / sum(e for _, e in cpu)
+    share = sum(c[0] for c in cpu) / sum(c[1] for c in cpu)
+    steady = sum(c[2] for c in cpu) / sum(c[3] for c in cpu)
+    opening = statistics.median(c[0] - c[2] for c in cpu)
     table(["rows' span [s]", "min", "median", "max"], [
         ["alone", *(f"{f(spans[False]):.1f}" for f in (min, statistics.median, max))],
         ["watched", *(f"{f(spans[True]):.1f}" for f in (min, statistics.median, max))],
         ["watched / alone (paired)", *(f"{f(ratios):.3f}" for f in
                                        (min, statistics.median, max))]])
-    print(f"dashboard + browser CPU while watching: {share:.4f} CPU-seconds per second "
-          f"({100 * share / os.cpu_count():.2f} % of the {os.cpu_count()} cores)")
+    cores = os.cpu_count()
+    print(f"dashboard + browser CPU while watching: {share:.4f} CPU-s per s over the whole "
+          f"study ({100 * share / cores:.2f} % of the {cores} cores), {steady:.4f} CPU-s per "
+          f"s after the first {WARM_S:.0f} s ({100 * steady / cores:.2f} %); opening the page "
+          f"took {opening:.1f} CPU-s (median)")
     slowdown = watched / alone - 1
     print(f"target: slows the study by <= {100 * TARGET_SLOWDOWN:.0f} %: medians "
           f"{100 * slowdown:+.1f} %, {verdict(slowdown <= TARGET_SLOWDOWN)}")

@@ -142,7 +142,8 @@ def test_the_pages_and_the_api_answer(server):
     a_hw = next(m for m in page["metrics"] if m["metric"] == "handle_acc_hw_rms_m_s2")
     assert status == 200 and a_hw["value"] == 14.0 and a_hw["text"] == "14"
     other = rows[1]["run_id"]
-    status, body = _get(server, f"/api/diff?a_store=studies/s&a={run_id}&b_store=studies/s&b={other}")
+    status, body = _get(server, f"/api/diff?a_store=studies/s&a={run_id}&b_store=studies/s"
+                                f"&b={other}")
     keys = [c["key"] for c in json.loads(body)["config"]]
     assert status == 200 and "tool.speed_bpm" in keys
 
@@ -313,10 +314,9 @@ def test_the_rows_table_filters_sorts_and_pages(tmp_path):
 
 
 def test_borderline_rows_are_counted_when_the_column_exists(tmp_path):
-    from hammerstudy.report.live import overview
-
     import pyarrow as pa
 
+    from hammerstudy.report.live import overview
     from hammerstudy.study.store import _records_table, _write_atomic, provenance_metadata
 
     store = RunStore(tmp_path / "s")
@@ -332,3 +332,59 @@ def test_borderline_rows_are_counted_when_the_column_exists(tmp_path):
     shown = overview("s", "study", snapshot, plan, progress)
     assert shown["borderline"]["rows"] == 2
     assert overview("s", "study", _snapshot(tmp_path / "t"), plan, progress)["borderline"] is None
+
+
+TWO_FACTORS = """\
+description: two factors
+outputs: [handle_acc_hw_rms_m_s2]
+factors:
+  tool.speed_bpm: [1300.0, 2600.0]
+  tool.mass_striker_kg: [0.19, 0.21]
+"""
+
+
+def test_the_study_page_reads_few_columns_and_a_run_page_all(tmp_path):
+    design = tmp_path / "two.yaml"
+    design.write_text(TWO_FACTORS)
+    config = CONFIG_YAML.replace("design: design_sensitivity", f"design: {design}")
+    _store(tmp_path / "outputs" / "s", config_yaml=config)
+    board = dashboard.Dashboard(tmp_path / "outputs")
+    overview = board.overview("s")
+    assert overview["planned"] == 4 * (2 + 2)
+    frame = board._entries["s"].live.snapshot().frame
+    assert "cfg.tool.speed_bpm" in frame.columns and "cfg.hav.kind" not in frame.columns
+    run_id = frame["run_id"].iloc[3]
+    page = board.run("s", run_id)
+    shown = {row[0] for section in page["config"] for row in section["rows"]}
+    assert {"speed_bpm", "mass_striker_kg", "kind"} <= shown  # cfg.hav.kind: read whole
+    assert page["run_id"] == run_id
+
+
+def test_exceedance_is_per_variant_when_the_rows_carry_one(tmp_path):
+    from hammerstudy.report.live import exceedance_panel
+
+    records = []
+    a8 = {"baseline": [1.0, 2.0, 3.0, 6.0], "gloved": [1.0, 1.5, 2.0, 2.6]}
+    for k, (variant, values) in enumerate(a8.items()):
+        for i, value in enumerate(values):  # the same sample indices in each variant
+            records.append(record_from_result(_result(1300.0 + 10 * i + k, value),
+                                              study_id="c", sample_index=i))
+            records[-1].update(a8_m_s2=value, variant=variant)
+    # the variant column as a plain text column of the rows
+    import pyarrow as pa
+
+    from hammerstudy.study.store import _records_table, _write_atomic, provenance_metadata
+
+    variants = [r.pop("variant") for r in records]
+    table = _records_table(records).append_column("variant", pa.array(variants))
+    _write_atomic(table, tmp_path / "c" / "parts" / "part-1.parquet", provenance_metadata())
+    snapshot = LiveStore(tmp_path / "c").snapshot()
+    plan = study_plan({})
+    panel = exceedance_panel(snapshot.frame, plan)
+    got = {(e["variant"], e["threshold"]): (e["exceeding"], e["ran"]) for e in panel["events"]}
+    # counted by hand from a8 above: > 2.5 and > 5 m/s²
+    assert got == {("baseline", 2.5): (2, 4), ("baseline", 5.0): (1, 4),
+                   ("gloved", 2.5): (1, 4), ("gloved", 5.0): (0, 4)}
+    assert panel["by_variant"] is True
+    rows = rows_page(snapshot, plan, filters={"variant": "gloved"})
+    assert rows["total"] == 4 and "variant" in [c["column"] for c in rows["columns"]]

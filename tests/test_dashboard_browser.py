@@ -22,10 +22,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from conftest import ROOT, SHORT_DESIGN
 
 from hammerstudy.report.runs import format_value
-
-from conftest import ROOT, SHORT_DESIGN
 
 pytestmark = pytest.mark.slow
 

@@ -40,6 +40,7 @@ Bad input (a missing directory, a port out of range or in use) ends with one lin
 from __future__ import annotations
 
 import argparse
+import copy
 import json
 import os
 import sys
@@ -111,6 +112,8 @@ class _Entry:
     analysis_cost_s: float = 0.0
     #: whether the columns to read were chosen (from the study's plan)
     columns_chosen: bool = False
+    #: (what the plan was made from, the plan)
+    plan: tuple | None = None
 
 
 class Dashboard:
@@ -161,11 +164,9 @@ class Dashboard:
 
     def _read(self, name: str):
         """``(entry, snapshot, plan, progress, store kind)`` of a store, read now."""
-        from ..report.runs import store_kind
-        from ..study.watch import check_factors, study_plan, study_progress
-
         from ..report.live import live_columns
-        from ..study.watch import parse_config
+        from ..report.runs import store_kind
+        from ..study.watch import check_factors, parse_config, study_plan, study_progress
 
         entry = self._entry(name)
         with entry.lock:
@@ -177,7 +178,10 @@ class Dashboard:
         frame = snapshot.frame
         ids = sorted({str(s) for s in frame["study_id"].dropna()}) if len(frame) else []
         kind = store_kind(entry.path, ids)
-        plan = check_factors(study_plan(snapshot.config), frame.columns)
+        key = (snapshot.provenance.get("config_yaml"), tuple(frame.columns))
+        if entry.plan is None or entry.plan[0] != key:  # the study file is read once
+            entry.plan = (key, check_factors(study_plan(snapshot.config), frame.columns))
+        plan = copy.copy(entry.plan[1])
         if not plan.kind and kind == "single":
             plan.kind, plan.planned = "single", 1
         progress = study_progress(snapshot, plan.planned, now=time.time())
@@ -197,17 +201,14 @@ class Dashboard:
     def stores(self) -> dict:
         from ..report.live import overview
 
-        out, problems = [], []
+        out = []
         for name in self.store_names():
             try:
-                entry, snapshot, plan, progress, kind = self._read(name)
+                _, snapshot, plan, progress, kind = self._read(name)
             except NotFound:
                 continue  # gone since the scan
-            item = overview(name, kind, snapshot, plan, progress)
-            for key in ("regimes", "orbits"):
-                item.pop(key, None)
-            out.append(item)
-        return {"root": str(self.root), "stores": out, "problems": problems}
+            out.append(overview(name, kind, snapshot, plan, progress, shares=False))
+        return {"root": str(self.root), "stores": out}
 
     def overview(self, name: str) -> dict:
         from ..report.live import overview
@@ -233,12 +234,9 @@ class Dashboard:
                 entry.analysis = analyses(snapshot, plan)
                 entry.analysis_cost_s = time.perf_counter() - started
                 entry.analysed_at, entry.analysed_keys = time.monotonic(), keys
-            result = dict(entry.analysis)
-            result["computed_s_ago"] = round(time.monotonic() - entry.analysed_at, 1)
-            result["cost_s"] = round(entry.analysis_cost_s, 3)
-            result["next_in_s"] = round(max(0.0, entry.analysed_at + entry.analysis_cost_s
-                                            / ANALYSIS_SHARE - time.monotonic()), 1)
-            return result
+                entry.analysis["computed_at"] = time.strftime("%H:%M:%S")
+                entry.analysis["cost_s"] = round(entry.analysis_cost_s, 3)
+            return entry.analysis  # the same until recomputed: a page redraws nothing
 
     def rows(self, name: str, query: dict[str, str]) -> dict:
         from ..report.live import rows_page

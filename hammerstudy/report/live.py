@@ -50,8 +50,10 @@ from .common import (
     working_mask,
 )
 
-__all__ = ["overview", "analyses", "rows_page", "live_columns", "ANALYSES", "BORDERLINE", "EVIDENCE",
-           "jsonable", "css_colour", "ROW_PAGE", "KEY_METRICS", "MAP_ROWS"]
+__all__ = ["overview", "analyses", "rows_page", "live_columns", "ANALYSES", "BORDERLINE",
+           "EVIDENCE",
+           "jsonable", "css_colour", "ROW_PAGE", "KEY_METRICS", "MAP_ROWS",
+           "VARIANT"]
 
 #: The row columns of the orbit check's borderline verdict and its evidence (added to the
 #: store by the sim layer; older stores have neither, and every panel works without).
@@ -128,8 +130,9 @@ def _borderline(frame: pd.DataFrame) -> dict | None:
 
 
 def overview(path: str, kind_of_store: str, snapshot: StoreSnapshot, plan: StudyPlan,
-             progress: StudyProgress) -> dict:
-    """The cheap part of a study page (and a line of the store list)."""
+             progress: StudyProgress, *, shares: bool = True) -> dict:
+    """The cheap part of a study page, and without the ``shares`` of each label a line
+    of the store list."""
     frame = snapshot.frame
     conf = float(plan.settings.get("conf_level", 0.95) or 0.95)
     counts = frame["status"].value_counts().to_dict() if len(frame) else {}
@@ -154,8 +157,8 @@ def overview(path: str, kind_of_store: str, snapshot: StoreSnapshot, plan: Study
         "files": snapshot.files,
         "git_revision": snapshot.provenance.get("git_revision"),
         "version": snapshot.provenance.get("version"),
-        "regimes": _shares(frame, "regime", conf),
-        "orbits": _shares(frame, "orbit", conf),
+        "regimes": _shares(frame, "regime", conf) if shares else None,
+        "orbits": _shares(frame, "orbit", conf) if shares else None,
         "borderline": _borderline(frame),
         "conf_level": conf,
     })
@@ -191,9 +194,16 @@ def live_columns(plan: StudyPlan) -> Callable[[str], bool] | None:
 # --------------------------------------------------------------------------- analyses
 
 
+#: A column that splits a store's rows into variants, each with its own sample indices
+#: (a comparison study's ``variant``).
+VARIANT = "variant"
+
+
 def _ordered(frame: pd.DataFrame) -> pd.DataFrame:
-    return frame.sort_values("sample_index", kind="stable").drop_duplicates(
-        "sample_index", keep="last")
+    """The rows in design order, one per sample (per variant and sample, when the rows
+    carry :data:`VARIANT`)."""
+    key = [VARIANT, "sample_index"] if VARIANT in frame.columns else ["sample_index"]
+    return frame.sort_values(key, kind="stable").drop_duplicates(key, keep="last")
 
 
 def _complete_blocks(frame: pd.DataFrame, block: int, planned: int | None) -> pd.DataFrame:
@@ -350,27 +360,26 @@ def exceedance_panel(frame: pd.DataFrame, plan: StudyPlan) -> dict | None:
 
     if EXPOSURE_METRIC not in frame.columns or frame.empty:
         return None
-    rows = _ordered(frame)
-    ok = rows["status"].ne("failed").to_numpy()
-    a8 = np.where(ok, rows[EXPOSURE_METRIC].to_numpy(dtype=float), np.nan)
-    ci_col = f"{EXPOSURE_METRIC}_ci95"
-    ci = rows[ci_col].to_numpy(dtype=float) if ci_col in rows.columns else None
     conf = float(plan.settings.get("conf_level", 0.95) or 0.95)
+    rows = _ordered(frame)
+    groups = ([(str(v), g) for v, g in rows.groupby(VARIANT, sort=True)]
+              if VARIANT in rows.columns else [("", rows)])
     events = []
-    for name, threshold in THRESHOLDS.items():
-        e = exceedance(a8, ci, threshold, conf_level=conf)
-        events.append({"event": f"A(8) > {threshold:g} m/s² (EU {name})",
-                       "threshold": threshold, "exceeding": e.exceeding, "ran": e.ran,
-                       "total": e.total, "p": e.p, "low": e.low, "high": e.high,
-                       "undecided": e.undecided, "bound_low": e.bound_low,
-                       "bound_high": e.bound_high, "rows_needed": e.rows_needed})
+    for variant, group in groups:
+        ok = group["status"].ne("failed").to_numpy()
+        a8 = np.where(ok, group[EXPOSURE_METRIC].to_numpy(dtype=float), np.nan)
+        ci_col = f"{EXPOSURE_METRIC}_ci95"
+        ci = group[ci_col].to_numpy(dtype=float) if ci_col in group.columns else None
+        for name, threshold in THRESHOLDS.items():
+            e = exceedance(a8, ci, threshold, conf_level=conf)
+            events.append({"variant": variant,
+                           "event": f"A(8) > {threshold:g} m/s² (EU {name})",
+                           "threshold": threshold, "exceeding": e.exceeding, "ran": e.ran,
+                           "total": e.total, "p": e.p, "low": e.low, "high": e.high,
+                           "undecided": e.undecided, "bound_low": e.bound_low,
+                           "bound_high": e.bound_high, "rows_needed": e.rows_needed})
     return {"kind": "exceedance", "conf_level": conf, "events": events,
-            "variants": _variant_split(rows)}
-
-
-def _variant_split(rows: pd.DataFrame) -> list[str]:
-    """Columns that split the rows into variants (a comparison study's ``variant``)."""
-    return [c for c in ("variant",) if c in rows.columns]
+            "by_variant": VARIANT in rows.columns}
 
 
 def regime_map_panel(frame: pd.DataFrame, plan: StudyPlan) -> dict | None:
@@ -415,6 +424,8 @@ ANALYSES: dict[str, tuple[Callable[[pd.DataFrame, StudyPlan], dict | None], ...]
     "morris": (morris_panel,),
     "optimize": (pareto_panel,),
     "uncertainty": (exceedance_panel,),
+    # rows with ``variant`` and ``sample_index``: the probabilities of each variant
+    "comparison": (exceedance_panel,),
 }
 
 
@@ -440,7 +451,7 @@ def analyses(snapshot: StoreSnapshot, plan: StudyPlan) -> dict:
 def row_columns(frame: pd.DataFrame, plan: StudyPlan) -> list[str]:
     """The columns of the rows table: labels, the factors (else the config values that
     vary, at most six), the key metrics, the run id."""
-    head = [c for c in ("sample_index", "variant", "status", "regime", "orbit", BORDERLINE)
+    head = [c for c in ("sample_index", VARIANT, "status", "regime", "orbit", BORDERLINE)
             if c in frame.columns]
     factors = [f"cfg.{f}" for f in plan.factors if f"cfg.{f}" in frame.columns]
     if not factors and len(frame) > 1:

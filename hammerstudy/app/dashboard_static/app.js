@@ -86,6 +86,16 @@ function showError(error) {
 }
 function clearError() { const b = document.getElementById("error-line"); if (b) b.remove(); }
 
+// What each part of the page last showed: an answer equal to it draws nothing (a page
+// left open on a study redraws only what changed, and takes little from its workers).
+let shown = {};
+function unchanged(id, data) {
+  const text = JSON.stringify(data);
+  if (shown[id] === text && document.getElementById(id)) return true;
+  shown[id] = text;
+  return false;
+}
+
 function replace(id, node) {
   const old = document.getElementById(id);
   node.id = id;
@@ -108,12 +118,12 @@ function storesPage(page) {
   every(POLL_MS, async () => {
     const data = await api("stores");
     clearError();
+    if (unchanged("stores", data)) return;
     document.getElementById("clock").textContent = "under " + data.root;
     const head = el("tr", {}, ["kind", "study / path", "rows", "", "failed", "state",
       "rate", "ETA", "started", "git"].map(h => el("th", {text: h})));
     const rows = data.stores.map(s => el("tr", {class: "click", "data-store": s.path,
-        onclick: () => { location.hash = s.store_kind === "single" && s.stored === 1 ?
-          link("study", {store: s.path}) : link("study", {store: s.path}); }},
+        onclick: () => { location.hash = link("study", {store: s.path}); }},
       el("td", {text: s.kind}),
       el("td", {}, el("a", {href: link("study", {store: s.path})}, s.path),
          s.description ? el("div", {class: "muted", text: s.description}) : null,
@@ -147,14 +157,14 @@ function shareTable(title, shares) {
 }
 
 function renderOverview(o) {
-  document.getElementById("clock").textContent = "updated " + new Date().toLocaleTimeString();
   const cards = el("div", {class: "cards"},
     el("div", {class: "card"}, el("div", {class: "k", text: "rows stored"}),
        el("div", {class: "v", id: "rows-count", "data-stored": o.stored, text: rowsText(o)}),
        progressBar(o.stored, o.planned)),
     el("div", {class: "card"}, el("div", {class: "k", text: "state"}), badge(o.state)),
-    el("div", {class: "card"}, el("div", {class: "k", text: "failed"}),
-       el("div", {class: "v", id: "failed-count", text: o.failed})),
+    el("div", {class: "card"}, el("div", {class: "k", text: "status"}),
+       el("div", {id: "statuses"}, Object.entries(o.statuses).map(([k, v]) =>
+         el("div", {"data-status": k}, `${k}: `, el("b", {text: v}))))),
     el("div", {class: "card"}, el("div", {class: "k", text: "rate"}),
        el("div", {class: "v", text: o.rate_per_s ? num(60 * o.rate_per_s, 3) + " rows/min" : "—"})),
     el("div", {class: "card"}, el("div", {class: "k", text: "ETA"}),
@@ -251,9 +261,10 @@ function paretoPanel(p) {
 
 function exceedancePanel(p) {
   return el("table", {id: "exceedance-table"},
-    el("tr", {}, ["event", "rows", "probability", `${Math.round(100 * p.conf_level)} % interval`,
-      "bounds over all rows", "undecided"].map(h => el("th", {text: h}))),
-    p.events.map(e => el("tr", {}, el("td", {text: e.event}), el("td", {class: "num", text: `${e.exceeding} of ${e.ran}`}),
+    el("tr", {}, [p.by_variant ? "variant" : null, "event", "rows", "probability", `${Math.round(100 * p.conf_level)} % interval`,
+      "bounds over all rows", "undecided"].filter(h => h).map(h => el("th", {text: h}))),
+    p.events.map(e => el("tr", {}, p.by_variant ? el("td", {text: e.variant}) : null,
+      el("td", {text: e.event}), el("td", {class: "num", text: `${e.exceeding} of ${e.ran}`}),
       el("td", {class: "num", text: pct(e.p)}), el("td", {class: "num", text: `${pct(e.low)} – ${pct(e.high)}`}),
       el("td", {class: "num", text: `${pct(e.bound_low)} – ${pct(e.bound_high)}`}),
       el("td", {class: "num", text: e.undecided}))));
@@ -291,8 +302,8 @@ const PANELS = {sobol: ["Sobol' indices", sobolPanel], morris: ["Morris screenin
   pareto: ["Pareto front", paretoPanel], exceedance: ["Probability of exceeding the EU exposure values", exceedancePanel],
   regime_map: ["Regime map", regimeMapPanel]};
 
-function renderAnalysis(a, box) {
-  const parts = [el("p", {class: "muted", text: `analysis of ${a.rows} rows, ${num(a.computed_s_ago, 2)} s ago ` +
+function renderAnalysis(a) {
+  const parts = [el("p", {class: "muted", text: `analysis of ${a.rows} rows at ${a.computed_at} ` +
     `(took ${num(a.cost_s, 2)} s; recomputed as rows arrive, at most 1 % of the time)`})];
   for (const p of a.panels) {
     const [title, render] = PANELS[p.kind] || [p.kind, () => el("pre", {text: JSON.stringify(p, null, 1)})];
@@ -351,17 +362,21 @@ function studyPage(page, params) {
     const q = {store, sort: state.sort, desc: state.desc ? "1" : "0", page: state.page};
     for (const [k, v] of Object.entries(state.filters)) if (v) q[k] = v;
     const data = await api("rows", q);
+    if (unchanged("rows", [data, pickedForDiff])) return;
     replace("rows", rowsTable(store, state, data, () => loadRows().catch(showError)));
   };
   let analysing = false;  // the analysis is asked for once the page shows the rows
   const mine = generation;
   every(POLL_MS, async () => {
     const [overview] = await Promise.all([api("overview", {store}), loadRows()]);
-    replace("overview", renderOverview(overview)); clearError();
+    document.getElementById("clock").textContent = "updated " + new Date().toLocaleTimeString();
+    if (!unchanged("overview", overview)) replace("overview", renderOverview(overview));
+    clearError();
     if (!analysing && mine === generation) {
       analysing = true;
       every(ANALYSIS_MS, async () => {
-        replace("analysis", renderAnalysis(await api("analysis", {store}), document.getElementById("analysis")));
+        const analysis = await api("analysis", {store});
+        if (!unchanged("analysis", analysis)) replace("analysis", renderAnalysis(analysis));
       });
     }
   });
@@ -456,6 +471,7 @@ async function route() {
   timers.forEach(clearInterval);
   timers = [];
   generation++;
+  shown = {};
   const page = document.getElementById("page");
   const hash = location.hash.replace(/^#\/?/, "");
   const [name, query] = hash.split("?");
