@@ -3,8 +3,8 @@
 // #/diff?a_store=S&a=R&b_store=S&b=R. Polling stops while the tab is hidden.
 "use strict";
 
-const POLL_MS = 5000;        // the store list, a study's progress and its rows
-const ANALYSIS_MS = 10000;   // a study's analysis (the server throttles it further)
+const POLL_MS = 10000;       // the store list, a study's progress and its rows
+const ANALYSIS_MS = 20000;   // a study's analysis (the server throttles it further)
 let timers = [];
 let pickedForDiff = null;    // {store, run} chosen as A for a comparison
 
