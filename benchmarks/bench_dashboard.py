@@ -233,7 +233,7 @@ def _watched_study(p, store_dir: Path, args) -> tuple[float, tuple[float, ...]]:
         # polling costs
         marks.append((time.perf_counter(), used()))
         while study.poll() is None:
-            if len(marks) == 1 and time.perf_counter() - marks[0][0] > WARM_S:
+            if len(marks) == 1 and time.perf_counter() - marks[0][0] > args.warm:
                 marks.append((time.perf_counter(), used()))
             time.sleep(0.5)
         marks.append((time.perf_counter(), used()))
@@ -260,31 +260,36 @@ def bench_poll(args) -> None:
                 for watched in ((False, True) if k % 2 == 0 else (True, False)):
                     store_dir = base / f"round{k}-{'watched' if watched else 'alone'}"
                     store_dir.mkdir(parents=True)
+                    if not watched and args.watched_only:
+                        continue
                     if not watched:
                         spans[False].append(_study(store_dir, args))
                         continue
                     span, used = _watched_study(p, store_dir, args)
                     spans[True].append(span)
                     cpu.append(used)
-                print(f"round {k + 1}: alone {spans[False][-1]:.1f} s, watched "
-                      f"{spans[True][-1]:.1f} s (load {load_average()})", flush=True)
+                alone = f"{spans[False][-1]:.1f} s" if spans[False] else "not run"
+                print(f"round {k + 1}: alone {alone}, watched {spans[True][-1]:.1f} s "
+                      f"(load {load_average()})", flush=True)
     finally:
         shutil.rmtree(base, ignore_errors=True)
-    alone, watched = statistics.median(spans[False]), statistics.median(spans[True])
-    ratios = [w / a for w, a in zip(spans[True], spans[False], strict=True)]
     share = sum(c[0] for c in cpu) / sum(c[1] for c in cpu)
     steady = sum(c[2] for c in cpu) / sum(c[3] for c in cpu)
     opening = statistics.median(c[0] - c[2] for c in cpu)
+    cores = os.cpu_count()
+    print(f"dashboard + browser CPU while watching: {share:.4f} CPU-s per s over the whole "
+          f"study ({100 * share / cores:.2f} % of the {cores} cores), {steady:.4f} CPU-s per "
+          f"s after the first {args.warm:.0f} s ({100 * steady / cores:.2f} %); opening the page "
+          f"took {opening:.1f} CPU-s (median)")
+    if args.watched_only:
+        return
+    alone, watched = statistics.median(spans[False]), statistics.median(spans[True])
+    ratios = [w / a for w, a in zip(spans[True], spans[False], strict=True)]
     table(["rows' span [s]", "min", "median", "max"], [
         ["alone", *(f"{f(spans[False]):.1f}" for f in (min, statistics.median, max))],
         ["watched", *(f"{f(spans[True]):.1f}" for f in (min, statistics.median, max))],
         ["watched / alone (paired)", *(f"{f(ratios):.3f}" for f in
                                        (min, statistics.median, max))]])
-    cores = os.cpu_count()
-    print(f"dashboard + browser CPU while watching: {share:.4f} CPU-s per s over the whole "
-          f"study ({100 * share / cores:.2f} % of the {cores} cores), {steady:.4f} CPU-s per "
-          f"s after the first {WARM_S:.0f} s ({100 * steady / cores:.2f} %); opening the page "
-          f"took {opening:.1f} CPU-s (median)")
     slowdown = watched / alone - 1
     print(f"target: slows the study by <= {100 * TARGET_SLOWDOWN:.0f} %: medians "
           f"{100 * slowdown:+.1f} %, {verdict(slowdown <= TARGET_SLOWDOWN)}")
@@ -301,6 +306,10 @@ def main() -> None:
     p.add_argument("--design", default="design_sensitivity")
     p.add_argument("--n", type=int, default=16)
     p.add_argument("--rounds", type=int, default=4)
+    p.add_argument("--watched-only", action="store_true",
+                   help="only the watched study: the CPU the dashboard and the browser take")
+    p.add_argument("--warm", type=float, default=WARM_S,
+                   help=f"seconds after which the CPU is what polling takes (default {WARM_S:.0f})")
     args = parser.parse_args()
     for line in machine_lines():
         print(line)

@@ -188,6 +188,15 @@ def test_path_traversal_is_404_and_reads_nothing(server, tree, monkeypatch, path
     assert all(p.startswith(inside) for p in read), read
 
 
+@pytest.mark.parametrize("name, safe", [
+    ("studies/s", True), (".", True), ("s", True), ("..", False), ("studies/../x", False),
+    ("studies/./s", False), ("/etc", False), ("studies//s", False), ("studies\\s", False),
+    ("", False), ("a\x00b", False), ("studies/s/", False)])
+def test_a_store_name_is_a_plain_relative_path(name, safe):
+    # the first of two guards: a name must also be among the stores found
+    assert dashboard.safe_store_name(name) is safe
+
+
 def test_only_get_and_head_are_answered(server):
     for method in ("POST", "PUT", "DELETE", "PATCH"):
         assert _get(server, "/api/stores", method)[0] == 405

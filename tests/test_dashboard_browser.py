@@ -34,6 +34,7 @@ CHROMIUM_ARGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic"
                  "--no-first-run", "--disable-background-networking",
                  "--disable-component-update", "--disable-sync"]
 STUDY = "s"
+ROWS = 32 * (2 + 2)  # N (k + 2)
 
 
 def _wait(what: str, ready, timeout: float = 120.0, every: float = 0.25):
@@ -74,15 +75,16 @@ def _serve(root: Path):
 
 @pytest.fixture(scope="module")
 def live(tmp_path_factory):
-    """A small Sobol' study (2 factors, N = 16: 64 rows, one worker, each row 0.1 s
-    slower) started in the background, and the dashboard over its store directory."""
+    """A small Sobol' study (2 factors, N = 32: 128 rows, one worker, each row 0.1 s
+    slower: about 40 s, four of the page's 10 s polls) started in the background, and
+    the dashboard over its store directory."""
     base = tmp_path_factory.mktemp("live")
     design = base / "short_design.yaml"
     design.write_text(SHORT_DESIGN)
     stores = base / "studies"
     stores.mkdir()
     command = [sys.executable, "-m", "hammerstudy", "study=sobol", f"study.design={design}",
-               "study.n=16", f"study.name={STUDY}", f"study.store_dir={stores}",
+               "study.n=32", f"study.name={STUDY}", f"study.store_dir={stores}",
                "study.progress=false", "study.n_jobs=1", f"hydra.run.dir={base}/run"]
     env = dict(os.environ, HAMMERSTUDY_FAULTS="slow@*")
     log = open(base / "study.log", "w")  # noqa: SIM115 - closed at teardown
@@ -124,7 +126,7 @@ def test_a_running_study_page_grows_and_shows_its_eta(browser, live):
     page.goto(f"{live.url}#/study?store={STUDY}")
     page.wait_for_selector("#rows-count")
     first = _stored(page)
-    assert first < 64, "the study ended before the page was read: make it longer"
+    assert first < ROWS, "the study ended before the page was read: make it longer"
     _wait("more rows on the page", lambda: _stored(page) > first, timeout=60)
     assert live.process.poll() is None or _stored(page) > first
     eta = _wait("the ETA", lambda: (page.text_content("#eta") or "").strip() not in ("", "—")
@@ -214,7 +216,7 @@ def test_a_damaged_part_is_a_line_on_the_page(browser, live, tmp_path):
         page.goto(f"{url}#/study?store={STUDY}")
         line = page.wait_for_selector("#problems .problem")
         assert damaged.name in line.text_content()
-        assert _stored(page) == 64  # the other files' rows are shown
+        assert _stored(page) == ROWS  # the other files' rows are shown
         page.wait_for_selector("#rows-table tr[data-run]")
         assert errors == []
         page.close()

@@ -62,8 +62,9 @@ __all__ = ["main", "Dashboard", "make_server", "DEFAULT_HOST", "DEFAULT_PORT",
 PROG = "hammerstudy dashboard"
 DEFAULT_HOST = "127.0.0.1"
 DEFAULT_PORT = 8765
-#: The share of the time a study's analysis may take while the study runs.
-ANALYSIS_SHARE = 0.01
+#: The share of the time a study's analysis may take while the study runs (of one
+#: thread; numpy may use a second core).
+ANALYSIS_SHARE = 0.005
 #: The store list is looked for again at most this often [s].
 SCAN_S = 5.0
 #: Series simulated again that are kept (the last ones asked for).

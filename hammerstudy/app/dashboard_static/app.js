@@ -304,7 +304,7 @@ const PANELS = {sobol: ["Sobol' indices", sobolPanel], morris: ["Morris screenin
 
 function renderAnalysis(a) {
   const parts = [el("p", {class: "muted", text: `analysis of ${a.rows} rows at ${a.computed_at} ` +
-    `(took ${num(a.cost_s, 2)} s; recomputed as rows arrive, at most 1 % of the time)`})];
+    `(took ${num(a.cost_s, 2)} s; recomputed as rows arrive, at most 0.5 % of the time)`})];
   for (const p of a.panels) {
     const [title, render] = PANELS[p.kind] || [p.kind, () => el("pre", {text: JSON.stringify(p, null, 1)})];
     parts.push(el("h2", {text: title}));
