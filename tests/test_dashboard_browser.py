@@ -112,9 +112,10 @@ def _not_blank(png: bytes) -> None:
     from PIL import Image
 
     image = np.asarray(Image.open(io.BytesIO(png)).convert("RGB")).reshape(-1, 3)
-    background = image[0]
+    colours, counts = np.unique(image[::7], axis=0, return_counts=True)
+    background = colours[counts.argmax()]  # the most common colour
     differs = np.any(image != background, axis=1).mean()
-    colours = len(np.unique(image[::7], axis=0))
+    colours = len(colours)
     assert differs > 0.03 and colours > 20, (differs, colours)
 
 
@@ -177,6 +178,9 @@ def test_clicking_a_run_shows_its_stored_a_hw_and_its_series(browser, live):
     assert float(cell.get_attribute("data-value")) == stored
     assert cell.query_selector(".value").text_content() == format_value(stored)
     assert run_id in page.text_content("h1")
+    config = page.text_content("#run-config")  # by group, with units
+    assert "tool (" in config and "mass_striker_kg" in config and "[kg]" in config
+    assert "object HTML" not in page.text_content("#page")
     page.wait_for_selector("#series .plot .main-svg", timeout=180_000)
     assert "the stored run" in page.text_content("#series")
     _not_blank(page.screenshot(full_page=True))
