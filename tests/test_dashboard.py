@@ -323,24 +323,27 @@ def test_the_rows_table_filters_sorts_and_pages(tmp_path):
 
 
 def test_borderline_rows_are_counted_when_the_column_exists(tmp_path):
-    import pyarrow as pa
-
     from hammerstudy.report.live import overview
-    from hammerstudy.study.store import _records_table, _write_atomic, provenance_metadata
 
     store = RunStore(tmp_path / "s")
-    table = _records_table(_records("s", 0, 6))
-    # the two columns the sim layer's orbit check adds (a flag and its evidence in words)
-    table = table.append_column("orbit_borderline", pa.array([i % 3 == 0 for i in range(6)]))
-    table = table.append_column("orbit_evidence", pa.array(
-        ["residual 2e-3 near the tolerance" if i % 3 == 0 else "" for i in range(6)]))
-    _write_atomic(table, store.parts_dir / "part-1.parquet", provenance_metadata())
+    records = []
+    for i in range(6):  # the orbit check's flag and its evidence in words
+        result = _result(1300.0 + i, 5.0)
+        result.orbit_borderline = i % 3 == 0
+        result.orbit_evidence = "residual 2e-3 near the tolerance" if i % 3 == 0 else ""
+        records.append(record_from_result(result, study_id="s", sample_index=i))
+    store.write_part(records)
     snapshot = LiveStore(store.root).snapshot()
     plan = study_plan(snapshot.config)
     progress = study_progress(snapshot, None, now=time.time())
     shown = overview("s", "study", snapshot, plan, progress)
     assert shown["borderline"]["rows"] == 2
-    assert overview("s", "study", _snapshot(tmp_path / "t"), plan, progress)["borderline"] is None
+    # a store written before the orbit check had the columns
+    old = _snapshot(tmp_path / "t")
+    old.table = old.table.drop_columns([c for c in ("orbit_borderline", "orbit_evidence")
+                                        if c in old.table.column_names])
+    old._frame = None
+    assert overview("s", "study", old, plan, progress)["borderline"] is None
 
 
 TWO_FACTORS = """\

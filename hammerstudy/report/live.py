@@ -43,6 +43,7 @@ from .common import (
     MARKED_ORBITS,
     ORBIT_STYLE,
     REGIME_STYLE,
+    borderline_mask,
     column_label,
     labels_of,
     orbit_name,
@@ -55,8 +56,9 @@ __all__ = ["overview", "analyses", "rows_page", "live_columns", "ANALYSES", "BOR
            "jsonable", "css_colour", "ROW_PAGE", "KEY_METRICS", "MAP_ROWS",
            "VARIANT"]
 
-#: The row columns of the orbit check's borderline verdict and its evidence (added to the
-#: store by the sim layer; older stores have neither, and every panel works without).
+#: The row columns of the orbit check's borderline verdict and its evidence (core columns
+#: of the store since the sim layer gives them; older stores have neither, and every
+#: panel works without).
 BORDERLINE = "orbit_borderline"
 EVIDENCE = "orbit_evidence"
 #: Rows per page of the rows table.
@@ -123,7 +125,7 @@ def _shares(frame: pd.DataFrame, column: str, conf_level: float) -> list[dict]:
 def _borderline(frame: pd.DataFrame) -> dict | None:
     if BORDERLINE not in frame.columns:
         return None
-    marked = frame[BORDERLINE].fillna(False).astype(bool)
+    marked = borderline_mask(frame)
     return {"rows": int(marked.sum()), "of": len(frame),
             "by_orbit": {str(k): int(v) for k, v in
                          labels_of(frame[marked], "orbit").value_counts().items()}}
@@ -405,7 +407,7 @@ def regime_map_panel(frame: pd.DataFrame, plan: StudyPlan) -> dict | None:
         rows = rows.sample(MAP_ROWS, random_state=0)
     regimes = labels_of(rows, "regime")
     orbits = labels_of(rows, "orbit")
-    borderline = rows[BORDERLINE].fillna(False).astype(bool) if BORDERLINE in rows else None
+    borderline = borderline_mask(rows) if BORDERLINE in rows else None
     return {"kind": "regime_map",
             "x": {"factor": top[0], "label": column_label(top[0])},
             "y": {"factor": top[1], "label": column_label(top[1])},
