@@ -198,6 +198,8 @@ def test_two_runs_side_by_side_show_the_changed_factor(browser, live):
     keys = page.eval_on_selector_all("#diff-config tr[data-key]",
                                      "rows => rows.map(r => r.dataset.key)")
     assert set(keys) & {"tool.orifice_diameter_m", "tool.mass_striker_kg"}, keys
+    assert "null" not in page.text_content("#page") and "object HTML" not in page.text_content(
+        "#page")
     assert page.query_selector_all("#diff-metrics tr[data-metric]")
     _not_blank(page.screenshot(full_page=True))
     page.goto(live.url)

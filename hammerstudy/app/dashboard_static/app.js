@@ -23,7 +23,7 @@ function loadPlotly() {
 }
 function plot(div, traces, layout) {
   loadPlotly().then(P => {
-    if (!P) { div.replaceChildren(el("p", {class: "problem", text: "Plotly.js did not load: no plot"})); return; }
+    if (!P) { fill(div, el("p", {class: "problem", text: "Plotly.js did not load: no plot"})); return; }
     P.react(div, traces, layout);
   });
 }
@@ -42,6 +42,11 @@ function el(tag, attrs, ...children) {
     node.append(c instanceof Node ? c : document.createTextNode(String(c)));
   }
   return node;
+}
+
+// replaceChildren with what el() accepts: nested lists, and null for "nothing"
+function fill(node, ...children) {
+  node.replaceChildren(...children.flat(Infinity).filter(c => c !== null && c !== undefined && c !== false));
 }
 
 function num(x, digits = 4) {
@@ -114,7 +119,7 @@ function rowsText(s) { return s.planned ? `${s.stored} of ${s.planned}` : `${s.s
 // ------------------------------------------------------------------ the stores
 
 function storesPage(page) {
-  page.replaceChildren(el("h1", {text: "Run stores"}), el("div", {id: "stores"}));
+  fill(page, el("h1", {text: "Run stores"}), el("div", {id: "stores"}));
   every(POLL_MS, async () => {
     const data = await api("stores");
     clearError();
@@ -356,7 +361,7 @@ function rowsTable(store, state, data, reload) {
 function studyPage(page, params) {
   const store = params.get("store");
   const state = {sort: "sample_index", desc: false, filters: {}, page: 0};
-  page.replaceChildren(el("p", {}, el("a", {href: "#/"}, "← stores")), el("div", {id: "overview"}),
+  fill(page, el("p", {}, el("a", {href: "#/"}, "← stores")), el("div", {id: "overview"}),
     el("div", {id: "analysis"}), el("h2", {text: "Rows"}), el("div", {id: "rows"}));
   const loadRows = async () => {
     const q = {store, sort: state.sort, desc: state.desc ? "1" : "0", page: state.page};
@@ -405,7 +410,7 @@ async function runPage(page, params) {
       el("td", {class: "num", text: v}), el("td", {class: "muted", text: u})))]));
   const series = el("div", {id: "series"}, el("p", {class: "muted",
     text: "simulating the steady state again from the stored configuration (the store keeps metrics, not series)…"}));
-  page.replaceChildren(
+  fill(page, 
     el("p", {}, el("a", {href: link("study", {store})}, "← " + store)),
     el("h1", {}, "run ", el("span", {class: "mono", text: r.run_id})),
     kv([["study", `${r.study_id}, sample ${r.sample_index}`], ["status", r.status],
@@ -426,11 +431,11 @@ async function runPage(page, params) {
     el("h2", {text: "Open it again"}),
     el("pre", {id: "commands", text: [r.commands.show, r.commands.rerun].filter(Boolean).join("\n")}));
   const s = await api("series", {store, run: id});
-  if (s.error) { series.replaceChildren(el("p", {class: "problem", text: s.error})); return; }
+  if (s.error) { fill(series, el("p", {class: "problem", text: s.error})); return; }
   const check = s.check;
   const agree = check.again !== null && check.stored !== null &&
     Math.abs(check.again - check.stored) <= 1e-9 * Math.max(1, Math.abs(check.stored));
-  series.replaceChildren(el("p", {class: agree ? "muted" : "note",
+  fill(series, el("p", {class: agree ? "muted" : "note",
     text: `simulated again: ${check.label} = ${num(check.again, 6)} (stored ${num(check.stored, 6)})` +
       (agree ? ", the stored run" : ": differs from the stored row (another package version?)")}),
     el("div", {class: "grid2"}, s.traces.map(tr => {
@@ -444,7 +449,7 @@ async function runPage(page, params) {
 
 async function diffPage(page, params) {
   const d = await api("diff", Object.fromEntries(params));
-  page.replaceChildren(
+  fill(page, 
     el("h1", {text: "Two runs side by side"}),
     el("table", {}, el("tr", {}, el("th"), el("th", {text: "A"}), el("th", {text: "B"})),
       el("tr", {}, el("th", {text: "run"}),
@@ -482,7 +487,7 @@ async function route() {
     else if (name === "diff") await diffPage(page, params);
     else storesPage(page);
   } catch (error) {
-    page.replaceChildren(el("p", {class: "problem", text: error.message === "not found" ?
+    fill(page, el("p", {class: "problem", text: error.message === "not found" ?
       "not found: no such store or run under this dashboard's directory" : error.message}),
       el("p", {}, el("a", {href: "#/"}, "← stores")));
   }
