@@ -459,7 +459,7 @@ async function diffPage(page, params) {
         el("td", {text: `${d.b.store} #${d.b.sample_index}`})),
       d.head.map(h => el("tr", {}, el("th", {text: h.name}), el("td", {text: h.a}), el("td", {text: h.b})))),
     d.same_run ? el("p", {class: "note", text: "the same run id: the same configuration and package version"}) : null,
-    el("h2", {text: `Configuration: ${d.config.length} value${d.config.length === 1 ? "" : "s"} differ`}),
+    el("h2", {text: `Configuration: ${d.config.length} value${d.config.length === 1 ? " differs" : "s differ"}`}),
     el("table", {id: "diff-config"}, el("tr", {}, ["key", "A", "B", "unit"].map(h => el("th", {text: h}))),
       d.config.map(c => el("tr", {"data-key": c.key}, el("td", {class: "mono", text: c.key}),
         el("td", {class: "num", text: c.a}), el("td", {class: "num", text: c.b}), el("td", {class: "muted", text: c.unit})))),
