@@ -15,6 +15,8 @@ from pathlib import Path
 from typing import Any
 
 from ..report.inputs import append_inputs
+from ..study.settings import StudySettings
+from ..study.study_file import StudyFile
 from .base import StudyKind, StudyRequest, kind_of, register, registered
 from .calibrate import Calibrate
 from .grid import Grid
@@ -24,7 +26,7 @@ from .sobol import Sobol
 from .uncertainty import Uncertainty
 
 __all__ = ["StudyKind", "StudyRequest", "kind_of", "kind_names", "registered", "check_study",
-           "run_study"]
+           "run_study", "planned_rows"]
 
 # The shipped kinds, in the order the messages and documents list them.
 register(Grid(), Sobol(), Morris(), Optimize(), Calibrate(), Uncertainty())
@@ -33,6 +35,13 @@ register(Grid(), Sobol(), Morris(), Optimize(), Calibrate(), Uncertainty())
 def kind_names() -> tuple[str, ...]:
     """The ``study=`` options that run a study file."""
     return tuple(kind.name for kind in registered())
+
+
+def planned_rows(kind: str, settings: StudySettings, study_file: StudyFile
+                 ) -> tuple[int | None, int | None]:
+    """The rows a study of ``kind`` stores when complete, and per block (a watcher's
+    progress: :func:`hammerstudy.study.watch.study_plan`)."""
+    return kind_of(kind).planned(settings, study_file)
 
 
 def check_study(request: StudyRequest) -> Any:

@@ -172,6 +172,13 @@ class StudyKind(ABC):
         """Every ``study.*`` key it reads."""
         return (*COMMON_KEYS, *self.keys)
 
+    def planned(self, settings: StudySettings, study_file: StudyFile
+                ) -> tuple[int | None, int | None]:
+        """The rows it stores when complete and the rows of one block of them (a
+        Saltelli block, a Morris trajectory), each None where unknown: what a watcher
+        of its store shows as progress."""
+        return None, None
+
 
 #: The registered kinds, in the order messages and documents list them.
 _REGISTERED: dict[str, StudyKind] = {}

@@ -14,6 +14,8 @@ from ..sim.case import Case
 from ..study.calibrate import Calibration, Target, calibrate, check_fit, target_cases
 from ..study.execute import study_id_of
 from ..study.session import check_writable
+from ..study.settings import StudySettings
+from ..study.study_file import StudyFile
 from .base import FactorRules, StudyInputs, StudyKind, StudyRequest, open_study
 
 __all__ = ["Calibrate", "CalibrationPlan"]
@@ -37,6 +39,10 @@ class Calibrate(StudyKind):
     keys = ("trials",)
     fields = ("description", "overrides", "factors", "search", "targets", "fit_groups",
               "change_weight")
+
+    def planned(self, settings: StudySettings, study_file: StudyFile
+                ) -> tuple[int | None, int | None]:
+        return settings.trials or study_file.search.trials, None
 
     def plan(self, request: StudyRequest) -> CalibrationPlan:
         inputs = open_study(request, self, FactorRules(continuous="a calibration fits"))

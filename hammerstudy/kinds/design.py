@@ -18,6 +18,7 @@ from ..study.design import Factor, check_design_size
 from ..study.execute import Design, DesignRun, run_design_study
 from ..study.session import check_writable
 from ..study.settings import StudySettings
+from ..study.study_file import StudyFile
 from .base import FactorRules, StudyInputs, StudyKind, StudyRequest, open_study
 
 __all__ = ["DesignKind", "DesignPlan"]
@@ -59,6 +60,15 @@ class DesignKind(StudyKind):
 
     def check(self, settings: StudySettings) -> None:  # noqa: B027 - most kinds have none
         """What the design asks of the settings beyond their declared ranges."""
+
+    def block(self, settings: StudySettings, n_factors: int) -> int | None:
+        """Rows of one block of the design (its rows come in whole blocks), if any."""
+        return None
+
+    def planned(self, settings: StudySettings, study_file: StudyFile
+                ) -> tuple[int | None, int | None]:
+        n_factors = len(study_file.factors)
+        return self.size(settings, n_factors)[0], self.block(settings, n_factors)
 
     def plan(self, request: StudyRequest) -> DesignPlan:
         settings = request.settings

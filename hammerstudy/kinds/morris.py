@@ -29,6 +29,9 @@ class Morris(DesignKind):
         return (settings.trajectories * (n_factors + 1),
                 f"study.trajectories = {settings.trajectories} with {n_factors} factors")
 
+    def block(self, settings: StudySettings, n_factors: int) -> int:
+        return n_factors + 1  # a trajectory
+
     def sample(self, settings: StudySettings, factors: Sequence[Factor]) -> Design:
         return morris_design(factors, settings.trajectories, settings.levels,
                              seed=settings.seed)

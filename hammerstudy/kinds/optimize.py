@@ -15,6 +15,8 @@ from ..study.execute import study_id_of
 from ..study.search import SearchRun, designs_of, open_storage, pareto_front, run_search
 from ..study.search_spec import parse_objectives
 from ..study.session import check_writable
+from ..study.settings import StudySettings
+from ..study.study_file import StudyFile
 from .base import DESIGN_FIELDS, FactorRules, StudyInputs, StudyKind, StudyRequest, open_study
 
 __all__ = ["Optimize", "SearchPlan", "Search"]
@@ -47,6 +49,10 @@ class Optimize(StudyKind):
     keys = ("trials", "optuna_storage")
     # ``outputs`` are allowed: the shipped design_optimization.yaml names them
     fields = (*DESIGN_FIELDS, "objectives", "constraints", "search")
+
+    def planned(self, settings: StudySettings, study_file: StudyFile
+                ) -> tuple[int | None, int | None]:
+        return settings.trials or study_file.search.trials, None
 
     def plan(self, request: StudyRequest) -> SearchPlan:
         settings = request.settings

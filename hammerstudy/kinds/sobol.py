@@ -44,6 +44,9 @@ class Sobol(DesignKind):
         return (settings.n * sobol_block_size(n_factors, settings.second_order),
                 f"study.n = {settings.n} with {n_factors} factors")
 
+    def block(self, settings: StudySettings, n_factors: int) -> int:
+        return sobol_block_size(n_factors, settings.second_order)
+
     def sample(self, settings: StudySettings, factors: Sequence[Factor]) -> Design:
         return self.estimator(settings).sample(factors, settings.n, settings.seed,
                                                second_order=settings.second_order)

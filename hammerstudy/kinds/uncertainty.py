@@ -12,6 +12,8 @@ from pathlib import Path
 from ..report.uncertainty import write_uncertainty_report
 from ..study.design import check_power_of_two
 from ..study.session import check_writable
+from ..study.settings import StudySettings
+from ..study.study_file import StudyFile
 from ..study.uncertainty import (
     UncertaintyPlan,
     UncertaintyRun,
@@ -38,6 +40,10 @@ class Uncertainty(StudyKind):
     summary = "tolerances and working conditions to P(A(8) > the EU values)"
     keys = ("n", "seed", "num_resamples", "conf_level")
     factor_form = "distribution"
+
+    def planned(self, settings: StudySettings, study_file: StudyFile
+                ) -> tuple[int | None, int | None]:
+        return settings.n, None
 
     def plan(self, request: StudyRequest) -> UncertaintyStudy:
         settings = request.settings

@@ -30,12 +30,12 @@ from .common import (
     column_label,
     display_label,
     display_unit,
-    exposure_lines,
     factor_info,
     factor_lines,
     finite,
     fmt_g,
     fmt_num,
+    fmt_pm,
     md,
     md_table,
     plain_axes,
@@ -46,6 +46,7 @@ from .common import (
     title_figure,
     unique_slugs,
 )
+from .exposure import exposure_lines
 from .noise import (
     missing_ci_line,
     noise_cell,
@@ -128,7 +129,9 @@ def reading_guide(has_frame: bool, levels: int | None) -> list[str]:
     if has_frame:
         text += (" The **regime map** shows which runs did not reach the working cycle and "
                  "which factors decide that; the **exposure** section gives the daily "
-                 "exposure A(8) against the EU action and limit values.")
+                 "exposure A(8) of the working runs against the EU action and limit values, "
+                 "for the model and for a_hw scaled by the laboratory ratio, at the axis "
+                 "factor and at the ends of its range.")
         text += noise_guide("morris")
     return [text, "", regime_guide()] if has_frame else [text]
 
@@ -271,7 +274,7 @@ def write_morris_report(
                     rank,
                     column_label(fac, units.get(fac)),
                     f"`{fac}`",
-                    f"{fmt_g(row['mu_star'])} ± {fmt_g(row['mu_star_conf'])}",
+                    fmt_pm(row["mu_star"], row["mu_star_conf"]),
                     fmt_g(row["mu"]),
                     fmt_g(row["sigma"]),
                     fmt_num(ratio, 2),
