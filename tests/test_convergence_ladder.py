@@ -21,6 +21,9 @@ import pytest
 
 BENCHMARKS = Path(__file__).resolve().parents[1] / "benchmarks"
 METRIC = "handle_acc_hw_rms_m_s2"
+#: Seeded candidate points of the real ladder, and how many of its periodic working
+#: ones run at both rungs.
+CANDIDATES, EXAMINED = 10, 5
 
 
 @pytest.fixture(scope="module")
@@ -160,15 +163,33 @@ def test_rung_settings_scale_the_orbit_tolerance(bench):
 
 @pytest.mark.slow
 def test_periodic_working_rows_agree_at_1e5_and_1e8(bench):
-    """Four seeded points of design_sensitivity at rtol 1e-5 and 1e-8, on 2 workers: every
+    """Seeded points of design_sensitivity at rtol 1e-5 and 1e-8, on 2 workers: every
     row periodic and working at both rungs with the same period agrees within 0.5 % on
-    every output metric of the study file."""
-    studies, skipped = bench.study_points(["design_sensitivity"], 4, seed=0)
+    every output metric of the study file.
+
+    The points examined are chosen by the loose rung: of 10 seeded candidates, the
+    first five periodic and working at 1e-5 run at 1e-8 as well; the rows compared are
+    those still periodic, working and of the same period there, at least two. (A fixed
+    four points held only one at the leak-free default: two of them are chaotic or
+    quasi-periodic, one changes its period between the rungs.)"""
+    [(name, overrides, factors, metrics, rows)], skipped = bench.study_points(
+        ["design_sensitivity"], CANDIDATES, seed=0)
     assert not skipped
+    first = bench.run_ladder([(name, overrides, factors, metrics, rows)], [1e-5], 0.1,
+                             jobs=2, progress=False)
+    assert (first["status"] == "ok").all(), first.loc[first["status"] != "ok", "error"]
+    chosen = first[first["orbit"].isin(bench.PERIODIC) & (first["regime"] == "working")]
+    chosen = sorted(chosen["point"])[:EXAMINED]
+    assert len(chosen) >= 2, first[["point", "regime", "orbit"]]
+    studies = [(name, overrides, factors, metrics, [rows[i] for i in chosen])]
     frame = bench.run_ladder(studies, [1e-5, 1e-8], 0.1, jobs=2, progress=False)
-    assert len(frame) == 8
+    assert len(frame) == 2 * len(chosen)
     assert (frame["status"] == "ok").all(), frame.loc[frame["status"] != "ok", "error"]
-    compared = bench.compare(frame, {name: metrics for name, _, _, metrics, _ in studies})
+    # the same configuration gives the same row, bit for bit, in either run
+    again = frame[frame["rtol"] == 1e-5].sort_values("point")
+    assert list(again["orbit"]) == list(first.set_index("point").loc[chosen, "orbit"])
+    assert list(again[METRIC]) == list(first.set_index("point").loc[chosen, METRIC])
+    compared = bench.compare(frame, {n: m for n, _, _, m, _ in studies})
     loose = compared[compared["rtol"] == 1e-5]
     periodic = loose[loose["orbit"].isin(bench.PERIODIC) & loose["ref_orbit"].isin(
         bench.PERIODIC) & (loose["regime"] == "working") & (loose["ref_regime"] == "working")

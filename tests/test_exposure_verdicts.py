@@ -109,7 +109,7 @@ def test_exposure_metrics_are_of_a_hv_equal_k_times_a_hw(a_hw, hours, k):
 def test_the_config_declares_the_axis_factor_once_with_its_reason():
     """The value lives in config.yaml (with its justification beside it), the range in
     the declaration; the docs give the justification."""
-    text = (ROOT / "hammerstudy" / "conf" / "config.yaml").read_text()
+    text = (ROOT / "conf" / "config.yaml").read_text()
     assert "axis_factor: 1.0" in text and "ISO 5349-1" in text
     docs = (ROOT / "docs" / "model.md").read_text()
     assert "exposure.axis_factor" in docs and "1.7" in docs
@@ -141,7 +141,7 @@ def test_the_laboratory_values_are_the_mean_of_trials_2_and_3_and_the_lab_target
         mean = (value("4.2", "lab_trial_2", quantity) + value("4.2", "lab_trial_3", quantity)) / 2
         assert lab == pytest.approx(mean, abs=0.005)
     targets = {r["metric"]: float(r["value"]) for r in csv.DictReader(
-        (ROOT / "hammerstudy" / "studies" / "lab_targets.csv").read_text().splitlines())
+        (ROOT / "studies" / "lab_targets.csv").read_text().splitlines())
         if r["group"] == "lab"}
     assert targets == {"handle_acc_hw_rms_m_s2": v.lab_a_hw_m_s2,
                        "handle_acc_rms_m_s2": v.lab_rms_m_s2}

@@ -15,6 +15,9 @@ from hammerstudy.sim.orbit import STRETCH_REVOLUTIONS
 
 #: One crank revolution at the nominal blow rate [s].
 REVOLUTION_S = 60.0 / 1830.0
+#: The leaking seal docs/model.md argues from the piston's clearance [m^2] (the default
+#: may be the leak-free chamber).
+LEAKING = "tool.leak_area_m2=3e-7"
 
 
 @pytest.mark.parametrize("revolutions, scale, expected", [
@@ -27,23 +30,31 @@ def test_the_transient_is_sim_transient_s_rounded_up_to_whole_stretches(
         revolutions, scale, expected):
     """``sim.transient_s`` runs as the fewest whole stretches of STRETCH_REVOLUTIONS (8)
     revolutions that cover it (the forward sequence of sections is the same whatever
-    the transient; only where the detection starts moves). The nominal cycle is found
-    at the first detection, so the run's transient is exactly that many revolutions:
-    ``8 ceil(t / (8 T))``, computed here, T = 60 / 1830 s. Above the detection's own
-    floor (12 + 8 sections), so the floor does not hide it."""
+    the transient; only where the detection starts moves). With the leaking seal the
+    nominal cycle is period 1 and its shooting converges at the first detection, so the
+    run's transient is exactly that many revolutions: ``8 ceil(t / (8 T))``, computed
+    here, T = 60 / 1830 s. Above the detection's own floor (12 + 8 sections), so the
+    floor does not hide it.
+
+    The leak is given explicitly: the leak-free default's nominal cycle is period 4,
+    whose first detection at 40 revolutions tries k = 1, fails, and integrates one more
+    stretch before k = 4 converges (48): the transient there also counts the stretches
+    a failed attempt costs, which is the search's behaviour, not the rounding's."""
     transient_s = revolutions * REVOLUTION_S * scale
     by_hand = STRETCH_REVOLUTIONS * math.ceil(transient_s / REVOLUTION_S / STRETCH_REVOLUTIONS
                                               - 1e-9)
     assert by_hand == expected
-    result = hs.simulate([f"sim.transient_s={transient_s!r}"])
-    assert result.orbit == "periodic"
+    result = hs.simulate([f"sim.transient_s={transient_s!r}", LEAKING])
+    assert result.orbit == "periodic" and result.period_revs == 1
+    assert result.starts[0]["attempts"][0].startswith("k=1: converged"), \
+        result.starts[0]["attempts"]
     assert result.stats["transient_revs"] == expected
 
 
 #: Table 4.13's slowest blow rate with a leaking seal (the value docs/model.md argues
 #: from the piston's clearance; given explicitly: the default may be the leak-free
 #: chamber): the chamber seals, a period-3 orbit.
-SEALED_LEAKING = ("tool.speed_bpm=1300", "tool.leak_area_m2=3e-7")
+SEALED_LEAKING = ("tool.speed_bpm=1300", LEAKING)
 
 
 @pytest.mark.parametrize("tolerance", [1e-3, 3e-4])

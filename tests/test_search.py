@@ -313,6 +313,39 @@ def test_reconcile_takes_only_this_stores_trials_in_a_shared_storage(tmp_path):
     assert all(t.state == optuna.trial.TrialState.FAIL for t in study.trials)
 
 
+def test_a_trial_finishing_between_the_reads_is_counted_once(tmp_path):
+    """The budget a round may still ask is counted from one read of the study: another
+    machine tells its trial without the study's lock, so a trial running at a first read
+    and complete at a second would be counted in neither, and a ninth trial asked for a
+    budget of 8 (the PostgreSQL test saw it). Here the other machine's tell comes right
+    after every read."""
+    import optuna
+
+    from hammerstudy.study.search import _trials_taken
+
+    url = f"sqlite:///{tmp_path}/shared.db"
+    study = _optuna_study(url, "s")
+    done = study.ask()
+    study.tell(done, [1.0, 1.0])
+    ours, theirs = study.ask(), study.ask()
+    other_machine = _optuna_study(url, "s")
+
+    class TellsBetweenReads:
+        """The study as this machine reads it, the other machine's tell after a read."""
+
+        def get_trials(self, **kwargs):
+            trials = study.get_trials(**kwargs)
+            if other_machine.trials[theirs.number].state == optuna.trial.TrialState.RUNNING:
+                other_machine.tell(theirs.number, [2.0, 2.0])
+            return trials
+
+    finished, running = _trials_taken(TellsBetweenReads())
+    assert finished + running == 3  # every trial once: 1 + 2 before the tell, or 2 + 1
+    assert (finished, running) == (1, 2)
+    assert _trials_taken(study) == (2, 1)
+    assert ours.number not in {done.number, theirs.number}
+
+
 @pytest.mark.slow
 def test_a_lost_nominal_trial_is_queued_again(tmp_path):
     """A first batch killed before any row was stored, on another host and by a version

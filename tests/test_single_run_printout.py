@@ -85,6 +85,19 @@ def test_a_motion_without_a_period_shows_its_ci_and_extremes():
     assert force.split()[-3:] == ["3800", "N", "cutting_force_peak_n"]
 
 
+def test_the_exposure_verdict_is_one_sentence_with_a8_at_the_daily_hours():
+    """The exposure block opens with the model's verdict in the words every report uses:
+    a_hw 7.37 m/s² at 4 h a day, by hand A(8) = 7.37 sqrt(4 / 8) = 5.21 m/s², above the
+    EU limit value 5 m/s²; the limit after 8 (5 / 7.37)² = 3.7 h."""
+    case = hs.default_case()
+    text = single_run_text(case, _result(_metrics()), choices=CHOICES)
+    line = next(ln for ln in text.splitlines() if ln.startswith("Exposure verdict"))
+    assert line.startswith("Exposure verdict (the model): A(8) at 4 h, axis factor 1.0: "
+                           f"{7.37 * math.sqrt(0.5):.2f} m/s² — above the EU limit value")
+    sentence = " ".join(text.split("Exposure verdict")[1].split("\n\n")[0].splitlines()[:2])
+    assert f"limit reached after {8 * (5 / 7.37) ** 2:.1f} h." in sentence
+
+
 def test_the_orbit_label_evidence_is_printed():
     result = _result(_metrics())
     result.orbit_borderline, result.orbit_evidence = True, "max |mu| 0.999 ± 0.01 < 1"

@@ -69,7 +69,8 @@ def test_default_run_from_an_empty_directory(installed):
     python, env, work, package = installed
     done = _run([str(python), "-m", "hammerstudy"], cwd=work, env=env)
     assert "handle_acc_hw_rms_m_s2" in done.stdout
-    assert "A(8) at" in done.stdout
+    # the exposure verdict in one sentence, at the default 4 h a day
+    assert "Exposure verdict (the model): A(8) at 4 h" in done.stdout
     (metrics,) = (work / "outputs" / "runs").glob("*/*/metrics.json")
     assert json.loads(metrics.read_text())["metrics"]["handle_acc_hw_rms_m_s2"] > 0
     assert not (package / "outputs").exists() and not (package.parent / "outputs").exists()

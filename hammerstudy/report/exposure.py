@@ -218,9 +218,11 @@ def _is_working(regime: Any) -> bool:
 
 def verdict_lines(record: Mapping, *, indent: str = "  ") -> list[str]:
     """The whole verdict of one run as plain-text lines (the single run's printout): its
-    regime, or a table of the readings (the model and the laboratory-scaled a_hw, at the
-    run's axis factor and at the ends of the range where the verdict differs) with A(8),
-    the class and the daily times to the EU values, and the validation error.
+    regime, or the model's verdict in one sentence (:func:`verdict_text`: ``Exposure
+    verdict (the model): A(8) at 4 h, axis factor 1.0: ...``) and a table of the
+    readings (the model and the laboratory-scaled a_hw, at the run's axis factor and at
+    the ends of the range where the verdict differs) with A(8), the class and the daily
+    times to the EU values, and the validation error.
     ``record`` holds ``a8_m_s2``, the two times, ``cfg.exposure.daily_hours``,
     ``cfg.exposure.axis_factor`` (1.0 when absent) and ``regime``."""
     regime = record.get("regime")
@@ -244,8 +246,10 @@ def verdict_lines(record: Mapping, *, indent: str = "  ") -> list[str]:
             else:
                 rows.append((f"{base.name}, axis factor {fmt_factor(end)}", at))
     width = max(len(r[0]) for r in rows)
-    lines = [*wrap(f"Exposure at {hours:g} h a day (exposure.daily_hours), "
-                   f"{axis_factor_note(k)}:", ""),
+    # the verdict first, in the words every report uses (verdict_text); the readings after
+    lines = [*wrap(f"Exposure verdict (the model): "
+                   f"{verdict_text(a8, t_action, t_limit, hours, k)}.", ""),
+             *wrap(f"{axis_factor_note(k)}:", ""),
              f"{indent}{'reading':{width}s}  {'A(8)':>10s}  {'EU verdict':22s}  "
              f"{'action value after':>18s}  {'limit value after':>17s}"]
     for label, (v, ta, tl) in rows:

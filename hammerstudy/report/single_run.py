@@ -206,7 +206,7 @@ def single_run_text(case: Case, result: SimulationResult, *,
     lines += table
     if quiet:
         lines += wrap("Not shown, 0 or not defined for this run: " + ", ".join(quiet)
-                      + ". Every metric, by its key: metrics.json in the run directory.", "  ")
+                      + "; every metric by its key: metrics.json in the run directory.", "  ")
     record = {**result.metrics, "regime": result.regime,
               HOURS_COLUMN: case.exposure.daily_hours, AXIS_COLUMN: case.exposure.axis_factor}
     lines += ["", *verdict_lines(record)]

@@ -380,8 +380,8 @@ def run_search(
             while True:
                 with one_at_a_time():
                     # counted afresh each round: other machines sharing the study add trials
-                    done = _trials_done(study)
-                    left = trials - done - _running(study)
+                    done, running = _trials_taken(study)
+                    left = trials - done - running
                     if left <= 0:
                         break
                     batch = []
@@ -448,10 +448,14 @@ def _nominal_trial(study) -> int | None:
     return None
 
 
-def _running(study) -> int:
-    """Trials running now (in a shared storage, those of other machines)."""
-    optuna = import_optuna()
-    return len(study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.RUNNING,)))
+def _trials_taken(study) -> tuple[int, int]:
+    """``(done, running)``: the trials finished (:func:`_trials_done`) and those running
+    now (in a shared storage, also other machines'), counted from one read of the
+    study. Two reads would let another machine's trial finish between them (its tell
+    needs no lock) and be counted in neither, so one trial too many would be asked."""
+    trials = study.get_trials(deepcopy=False)
+    running = import_optuna().trial.TrialState.RUNNING
+    return _done_of(trials), sum(t.state == running for t in trials)
 
 
 def _discard_rows(store: RunStore) -> None:
@@ -485,11 +489,14 @@ def _reconcile_killed_trials(study, session: StudySession, study_file: StudyFile
 
 def _trials_done(study) -> int:
     """Finished trials: complete, or failed with a run (not lost to a kill)."""
-    optuna = import_optuna()
-    states = optuna.trial.TrialState
+    return _done_of(study.get_trials(deepcopy=False))
+
+
+def _done_of(trials) -> int:
+    states = import_optuna().trial.TrialState
     return sum(t.state == states.COMPLETE or (t.state == states.FAIL
                                                and not t.user_attrs.get(LOST_ATTR))
-               for t in study.get_trials(deepcopy=False))
+               for t in trials)
 
 
 def pareto_front(frame: pd.DataFrame, study_file: StudyFile) -> pd.DataFrame:
