@@ -332,7 +332,12 @@ def simulate_free_impact(
         return max(force, 0.0) if compression_only else force
 
     def rhs(_t, state):
-        force = contact_force(state)
+        # K x + C xdot unclipped even where the force cannot pull: the integration ends
+        # at its first zero (compression_only), and it is positive until then. Clipped,
+        # the step that crosses the end integrates past the kink of max(0, .) and the
+        # end, located on that step's interpolant, misses by up to ~1e-7 in the
+        # restitution (e = 0.456, masses 2 and 1 kg: 1.3e-7; unclipped ~1e-13)
+        force = stiffness * (state[0] - state[2]) + damping * (state[1] - state[3])
         return [state[1], -force / mass_a, state[3], force / mass_b]
 
     def end_of_contact(_t, state):
