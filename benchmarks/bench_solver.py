@@ -236,10 +236,10 @@ def run_scipy(problem: Problem, method: str, rtol: float) -> dict:
             end_dy[:, col], end_aux[:, col] = f.dy, f.aux
         dy = np.hstack([rec.derivatives, end_dy])
         cutting = np.hstack([rec.aux, end_aux])[A.F_CUTTING]
-        rec.peaks[[Peak.BIT_ACC_MAX, Peak.BIT_ACC_MIN]] = dy[S.V_BIT].max(), dy[S.V_BIT].min()
-        rec.peaks[[Peak.BODY_ACC_MAX, Peak.BODY_ACC_MIN]] = (dy[S.V_BODY].max(),
+        rec.peaks[0, [Peak.BIT_ACC_MAX, Peak.BIT_ACC_MIN]] = dy[S.V_BIT].max(), dy[S.V_BIT].min()
+        rec.peaks[0, [Peak.BODY_ACC_MAX, Peak.BODY_ACC_MIN]] = (dy[S.V_BODY].max(),
                                                              dy[S.V_BODY].min())
-        rec.peaks[Peak.CUTTING_MAX] = cutting.max()
+        rec.peaks[0, Peak.CUTTING_MAX] = cutting.max()
         for row, (k, counter) in enumerate(zip(GAPS, ONSET_COUNTERS, strict=True)):
             for j in np.flatnonzero((gaps[row, :-1] <= 0.0) & (gaps[row, 1:] > 0.0)):
                 def gap(t, k=k):

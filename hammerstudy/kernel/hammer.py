@@ -124,7 +124,14 @@ class P(IntEnum):
     PISTON_RUNNING = 44  # 0.0 stops the piston (checks)
     N_HAND = 45  # number of internal hand-arm coordinates
     SPIN_UP_S = 46  # crank speed ramps linearly from rest over this time [s] (0: none)
-    SIZE = 47
+    # constants of the nozzle law, Eqs. 3.16-3.17, computed once per run from GAMMA
+    KAPPA = 47  # (gamma - 1)/gamma [-]
+    INV_GAMMA = 48  # 1/gamma [-]
+    FLOW_SPEED_FACTOR = 49  # 2/kappa = 2 gamma/(gamma - 1) [-]
+    CRITICAL_RATIO = 50  # (2/(gamma + 1))^(1/kappa), the pressure ratio of a sonic throat [-]
+    CRITICAL_RATIO_POW_KAPPA = 51  # CRITICAL_RATIO^kappa [-]
+    CRITICAL_RATIO_POW_INV_GAMMA = 52  # CRITICAL_RATIO^(1/gamma) [-]
+    SIZE = 53
 
 
 class S(IntEnum):
@@ -250,12 +257,17 @@ class Peak(IntEnum):
 
 
 class Model(NamedTuple):
-    """The system as flat arrays: parameters (:class:`P`) and hand-arm matrices."""
+    """The system as flat arrays: parameters (:class:`P`) and the hand-arm coupling.
+
+    ``hand_coupling`` (2n+2 rows, n+1 columns) maps ``[z_C - z_ref, q, dz_C/dt, dq/dt]``
+    (the handle's deviation from the static equilibrium, the n internal coordinates and
+    their velocities) to ``[F_dh, d^2q/dt^2]``: column 0 is minus the handle's row of
+    the stiffness and damping matrices, columns 1..n are ``-M^-1 K[1:, :]`` and
+    ``-M^-1 C[1:, :]`` (built by :func:`hammerstudy.kernel.pack.pack_model`).
+    """
 
     parameters: np.ndarray  # (P.SIZE,)
-    hand_inverse_mass: np.ndarray  # (n, n) [1/kg, 1/(kg m^2)]
-    hand_stiffness: np.ndarray  # (n+1, n+1) [N/m, N m/rad], index 0 the handle
-    hand_damping: np.ndarray  # (n+1, n+1) [N s/m, N m s/rad]
+    hand_coupling: np.ndarray  # (2n+2, n+1) [N/m, N s/m; 1/s^2, 1/s and per kg, kg m^2]
 
 
 class StepControl(NamedTuple):
@@ -316,35 +328,32 @@ def orifice_open_fraction(edge_rel_m, orifice_position_m, orifice_diameter_m):
 
 
 @nb.njit(cache=True, inline="always")
-def nozzle_mass_flux(p_up, rho_up, ratio, gamma, choked):
+def nozzle_mass_flux(p_up, rho_up, ratio_pow_kappa, ratio_pow_inv_gamma, speed_factor):
     """Mass flux [kg/(s m^2)] of reversible adiabatic nozzle flow from the stagnation
-    state ``p_up`` [Pa], ``rho_up`` [kg/m^3] to the pressure ratio ``ratio`` = p_down/p_up.
+    state ``p_up`` [Pa], ``rho_up`` [kg/m^3] to a pressure ratio r = p_down/p_up, given
+    as its powers ``r^kappa`` and ``r^(1/gamma)`` (kappa = (gamma-1)/gamma) and
+    ``speed_factor`` = 2/kappa (:attr:`P.FLOW_SPEED_FACTOR`).
 
-    Wang (2014) Eqs. 3.16-3.17 (the subsonic law ``rho_up r^(1/gamma) sqrt(2 gamma/(gamma-1)
-    p_up/rho_up (1 - r^((gamma-1)/gamma)))``); with ``choked`` the ratio is held at the
-    critical ``(2/(gamma+1))^(gamma/(gamma-1))`` below it, where the throat is sonic.
+    Wang (2014) Eqs. 3.16-3.17, the subsonic law ``rho_up r^(1/gamma) sqrt(2 gamma/(gamma-1)
+    p_up/rho_up (1 - r^((gamma-1)/gamma)))``. The powers are arguments so that the
+    orifice and the leak share them, and a choked throat (r held at
+    :attr:`P.CRITICAL_RATIO`) takes the constant powers packed once per run.
     """
-    kappa = (gamma - 1.0) / gamma
-    if choked:
-        critical = (2.0 / (gamma + 1.0)) ** (1.0 / kappa)
-        if ratio < critical:
-            ratio = critical
-    speed = math.sqrt(2.0 / kappa * p_up / rho_up * max(1.0 - ratio**kappa, 0.0))
-    return rho_up * ratio ** (1.0 / gamma) * speed
+    speed = math.sqrt(speed_factor * p_up / rho_up * max(1.0 - ratio_pow_kappa, 0.0))
+    return rho_up * ratio_pow_inv_gamma * speed
 
 
-@nb.njit(cache=True)
-def rhs(t, y, p, hand_minv, hand_k, hand_c, mode, dydt, aux, work):
+@nb.njit(cache=True, _nrt=False)
+def rhs(t, y, p, hand, mode, dydt, aux, work):
     """Time derivative of the state, Wang (2014) Eqs. 3.1-3.29 with the hand of Ch. 2.
 
     ``mode`` (indexed by :class:`Switch`, 1.0 on the positive side) says which
     branch each jump is on: which contacts are closed, whether the bushing is seated.
     Within a mode the right-hand side is smooth; the integrator changes the mode only
     at a located switch (:func:`integrate_dopri5`). Writes ``dydt`` and the derived
-    quantities ``aux`` (indexed by :class:`A`);
-    ``work`` is scratch space of at least the hand's size.
+    quantities ``aux`` (indexed by :class:`A`). ``hand`` is the hand-arm coupling
+    (:attr:`Model.hand_coupling`); ``work`` is scratch space of at least its columns.
     """
-    n = hand_minv.shape[0]
     z_c = y[S.Z_BODY]
     v_c = y[S.V_BODY]
     z_sc = y[S.Z_STRIKER] - z_c
@@ -425,12 +434,25 @@ def rhs(t, y, p, hand_minv, hand_k, hand_c, mode, dydt, aux, work):
             p_up = p_a
             rho_up = p[P.RHO_A]
             ratio = pressure / p_a
+        # Below the critical ratio a choked throat is sonic: its flux is that at the
+        # critical ratio, whose powers are constants. Above it choked and subsonic flow
+        # are one law, so the orifice and the leak share one pair of powers.
+        speed_factor = p[P.FLOW_SPEED_FACTOR]
+        sonic = ratio < p[P.CRITICAL_RATIO]
+        choked_orifice = p[P.CHOKED] > 0.5
+        subsonic_flux = 0.0
+        if not sonic or (area_orifice > 0.0 and not choked_orifice):
+            subsonic_flux = nozzle_mass_flux(p_up, rho_up, ratio ** p[P.KAPPA],
+                                             ratio ** p[P.INV_GAMMA], speed_factor)
+        choked_flux = subsonic_flux
+        if sonic and (leak_area > 0.0 or (area_orifice > 0.0 and choked_orifice)):
+            choked_flux = nozzle_mass_flux(p_up, rho_up, p[P.CRITICAL_RATIO_POW_KAPPA],
+                                           p[P.CRITICAL_RATIO_POW_INV_GAMMA], speed_factor)
         mdot = 0.0
         if area_orifice > 0.0:
-            mdot += area_orifice * nozzle_mass_flux(p_up, rho_up, ratio, gamma,
-                                                    p[P.CHOKED] > 0.5)
-        if leak_area > 0.0:
-            mdot += leak_area * nozzle_mass_flux(p_up, rho_up, ratio, gamma, True)
+            mdot += area_orifice * (choked_flux if choked_orifice else subsonic_flux)
+        if leak_area > 0.0:  # the leak's flow chokes where it is sonic
+            mdot += leak_area * choked_flux
         mdot_out = mdot if pressure >= p_a else -mdot
     x_safe = x if x > 1e-9 else 1e-9
     volume_rate_term = v_pc - v_sc  # -(dV/dt)/A_UC
@@ -468,23 +490,22 @@ def rhs(t, y, p, hand_minv, hand_k, hand_c, mode, dydt, aux, work):
         f_tg = p[P.K_E] * elastic
     dz_e = (f_tg - p[P.K_P] * z_e) / p[P.C_P]
 
-    # Hand-arm: F_dh = -(K[0,:]·[z_c, q] + C[0,:]·[dz_c, dq]); M q'' = -(K[1:,:]... )
-    handle = z_c - p[P.HANDLE_REF]
-    f_dh = -(hand_k[0, 0] * handle + hand_c[0, 0] * v_c)
+    # Hand-arm (Ch. 2): [F_dh, q''] = coupling . [z_c - z_ref, q, dz_c, dq], column by
+    # column (the hand's rows are accumulated side by side)
+    n = hand.shape[1] - 1
     base = N_TOOL_STATES
+    handle = z_c - p[P.HANDLE_REF]
+    for i in range(n + 1):
+        work[i] = hand[0, i] * handle + hand[n + 1, i] * v_c
     for j in range(n):
-        f_dh -= hand_k[0, 1 + j] * y[base + j] + hand_c[0, 1 + j] * y[base + n + j]
-    for i in range(n):
-        force = -(hand_k[1 + i, 0] * handle + hand_c[1 + i, 0] * v_c)
-        for j in range(n):
-            force -= hand_k[1 + i, 1 + j] * y[base + j] + hand_c[1 + i, 1 + j] * y[base + n + j]
-        work[i] = force
+        q = y[base + j]
+        dq = y[base + n + j]
+        for i in range(n + 1):
+            work[i] += hand[1 + j, i] * q + hand[n + 2 + j, i] * dq
+    f_dh = work[0]
     for i in range(n):
         dydt[base + i] = y[base + n + i]
-        acc = 0.0
-        for k in range(n):
-            acc += hand_minv[i, k] * work[k]
-        dydt[base + n + i] = acc
+        dydt[base + n + i] = work[1 + i]
 
     # Friction, Eqs. 3.22-3.23
     f_fs = p[P.C_FS] * v_sc
@@ -531,7 +552,7 @@ def rhs(t, y, p, hand_minv, hand_k, hand_c, mode, dydt, aux, work):
     aux[A.NONPHYSICAL] = nonphysical
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, _nrt=False)
 def switches(y, p, sw):
     """The switching functions (:class:`Switch`) at state ``y`` (see
     :func:`integrate_dopri5` for how their crossings are located)."""
@@ -559,19 +580,50 @@ AUX_SIZE = int(A.SIZE)
 
 
 @nb.njit(cache=True, inline="always")
-def _track_peaks(t, dy, aux, record):
-    """Update the extremes of the row of ``record.peaks`` that holds time ``t``: the
-    counted span ``[count_from_s, end]`` split into as many equal slices as the array
-    has rows (one per revolution of a measured span)."""
-    peaks_all = record.peaks
-    rows = peaks_all.shape[0]
+def _peak_row(t, record):
+    """The row of ``record.peaks`` that holds time ``t``: the counted span
+    ``[count_from_s, end]`` split into as many equal slices as the array has rows (one
+    per revolution of a measured span)."""
+    rows = record.peaks.shape[0]
     row = 0
     if rows > 1:
         t0 = record.count_from_s
         t_end = record.first_sample_s + (record.states.shape[1] - 1) * record.sample_step_s
         row = int((t - t0) / (t_end - t0) * rows)
         row = min(max(row, 0), rows - 1)
-    peaks = peaks_all[row]
+    return row
+
+
+@nb.njit(cache=True)
+def _sample_rows(record):
+    """``starts[r]``: the first sample whose time :func:`_peak_row` puts in row ``r`` or
+    later (``starts[rows]`` = the sample count), found by bisection with
+    :func:`_peak_row` itself, so that the sampling pass gets every sample's row
+    without a division and exactly as :func:`_peak_row` gives it (it is monotone in
+    time)."""
+    rows = record.peaks.shape[0]
+    n_out = record.states.shape[1]
+    starts = np.empty(rows + 1, np.int64)
+    starts[0] = 0
+    starts[rows] = n_out
+    for r in range(1, rows):
+        lo = starts[r - 1]  # row(t_lo) < r or lo is the first candidate
+        hi = n_out
+        while lo < hi:
+            mid = (lo + hi) // 2
+            if _peak_row(record.first_sample_s + mid * record.sample_step_s, record) >= r:
+                hi = mid
+            else:
+                lo = mid + 1
+        starts[r] = lo
+    return starts
+
+
+@nb.njit(cache=True, inline="always")
+def _track_peaks_in_row(row, dy, aux, record):
+    """Update the extremes of row ``row`` of ``record.peaks`` with the derivatives ``dy``
+    and auxiliary outputs ``aux`` of one instant."""
+    peaks = record.peaks[row]
     a = dy[S.V_BIT]
     if a > peaks[Peak.BIT_ACC_MAX]:
         peaks[Peak.BIT_ACC_MAX] = a
@@ -584,6 +636,12 @@ def _track_peaks(t, dy, aux, record):
         peaks[Peak.BODY_ACC_MIN] = a
     if aux[A.F_CUTTING] > peaks[Peak.CUTTING_MAX]:
         peaks[Peak.CUTTING_MAX] = aux[A.F_CUTTING]
+
+
+@nb.njit(cache=True, inline="always")
+def _track_peaks(t, dy, aux, record):
+    """Update the extremes of the row of ``record.peaks`` that holds time ``t``."""
+    _track_peaks_in_row(_peak_row(t, record), dy, aux, record)
 
 
 # Dormand-Prince 5(4) tableau
@@ -668,10 +726,9 @@ def _count_onset(k, t, y, record):
         counters[Counter.BOLT_BODY_ONSETS] += 1.0
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, _nrt=False)
 def _sample(t, y, model, mode, j, record, dy, aux, work):
-    rhs(t, y, model.parameters, model.hand_inverse_mass, model.hand_stiffness,
-        model.hand_damping, mode, dy, aux, work)
+    rhs(t, y, model.parameters, model.hand_coupling, mode, dy, aux, work)
     for i in range(y.shape[0]):
         record.states[i, j] = y[i]
         record.derivatives[i, j] = dy[i]
@@ -696,20 +753,19 @@ def _held_margin(f_spring, p):
     return min(f_spring, p[P.F_S_MIN] - f_spring)
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, _nrt=False)
 def _switch_at(k, t, y, model, mode, sw, dy, aux, work):
     """Switch ``k``'s function at ``(t, y)`` in ``mode`` (the held seat's comes from
     the right-hand side's seat force)."""
     p = model.parameters
     if k == Switch.BUSHING_SEAT and mode[k] > SEAT_HELD - 0.5:
-        rhs(t, y, p, model.hand_inverse_mass, model.hand_stiffness, model.hand_damping,
-            mode, dy, aux, work)
+        rhs(t, y, p, model.hand_coupling, mode, dy, aux, work)
         return _held_margin(aux[A.F_SPRING], p)
     switches(y, p, sw)
     return sw[k]
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, _nrt=False)
 def _locate(k, t, h, lo, y, r2, r3, r4, r5, f_lo, f_hi, model, mode, yint, sw, dy, aux,
             work):
     """The last dense-output fraction of the step on the old side of switch ``k`` in
@@ -750,7 +806,7 @@ def _switches_in_mode(y, p, mode, aux, sw, changed):
         sw[Switch.BUSHING_SEAT] = _held_margin(aux[A.F_SPRING], p)
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, _nrt=False)
 def _change_mode(k, t, y, model, mode, record, last_seat_s, dy, aux, work):
     """The switch ``k`` is crossed at ``(t, y)``: change its mode (the bushing seat:
     lifted, seated or held) and count contact onsets; returns the time of the last
@@ -760,15 +816,13 @@ def _change_mode(k, t, y, model, mode, record, last_seat_s, dy, aux, work):
         _flip(k, t, y, mode, record)
         return last_seat_s
     if mode[k] > SEAT_HELD - 0.5:  # leaving the held mode: to the side the force says
-        rhs(t, y, p, model.hand_inverse_mass, model.hand_stiffness, model.hand_damping,
-            mode, dy, aux, work)
+        rhs(t, y, p, model.hand_coupling, mode, dy, aux, work)
         mode[k] = 1.0 if aux[A.F_SPRING] <= 0.5 * p[P.F_S_MIN] else 0.0
         return t
     if t - last_seat_s < SLIDE_DETECT_S:  # back at once: does the seat hold the bolt?
         previous = mode[k]
         mode[k] = SEAT_HELD
-        rhs(t, y, p, model.hand_inverse_mass, model.hand_stiffness, model.hand_damping,
-            mode, dy, aux, work)
+        rhs(t, y, p, model.hand_coupling, mode, dy, aux, work)
         if 0.0 < aux[A.F_SPRING] < p[P.F_S_MIN]:
             y[S.Z_BOLT] = y[S.Z_BODY] + p[P.L_UCD] + p[P.L_CBC_MAX]
             y[S.V_BOLT] = y[S.V_BODY]
@@ -793,48 +847,63 @@ def integrate_dopri5(y0, t0, model, control, record):
     without error control: a step the control shrinks below ``MIN_STEP_S`` ends the run
     with ``Status.STEP_UNDERFLOW``.
     """
+    ns = y0.shape[0]
+    return _dopri5(y0.copy(), t0, model, control, record, np.empty((_DOPRI5_VECTORS, ns)),
+                   np.empty((_DOPRI5_SWITCH_VECTORS, N_SWITCHES)), np.empty(AUX_SIZE),
+                   np.empty(model.hand_coupling.shape[1]), _sample_rows(record))
+
+
+#: Scratch vectors of :func:`_dopri5`: the seven stages, the trial and new states, the
+#: interpolated state, the dense-output coefficients r2..r5 and one derivative.
+_DOPRI5_VECTORS = 15
+#: Scratch switching-function vectors: at the step start and end, at a trial point,
+#: and the mode.
+_DOPRI5_SWITCH_VECTORS = 4
+
+
+@nb.njit(cache=True, _nrt=False)
+def _dopri5(y, t0, model, control, record, vectors, switch_vectors, aux, work, sample_rows):
+    """The steps of :func:`integrate_dopri5` from state ``y`` (overwritten), in scratch
+    arrays it allocates; ``sample_rows`` from :func:`_sample_rows`. Compiled without
+    the reference counting of arrays (nothing here allocates), which cost about a
+    tenth of the time of a step."""
     p = model.parameters
-    minv = model.hand_inverse_mass
-    hk = model.hand_stiffness
-    hc = model.hand_damping
+    hand = model.hand_coupling
     rtol = control.rtol
     scale = control.error_scale
     rel_weight = control.error_relative_weight
     counters = record.counters
-    ns = y0.shape[0]
+    ns = y.shape[0]
     n_out = record.states.shape[1]
     t_out0 = record.first_sample_s
     dt_out = record.sample_step_s
     t_count0 = record.count_from_s
     t_end = t_out0 + (n_out - 1) * dt_out
-    nhand = max(minv.shape[0], 1)
-    work = np.empty(nhand)
-    aux = np.empty(AUX_SIZE)
-    k1 = np.empty(ns)
-    k2 = np.empty(ns)
-    k3 = np.empty(ns)
-    k4 = np.empty(ns)
-    k5 = np.empty(ns)
-    k6 = np.empty(ns)
-    k7 = np.empty(ns)
-    ytmp = np.empty(ns)
-    ynew = np.empty(ns)
-    yint = np.empty(ns)
-    r2 = np.empty(ns)
-    r3 = np.empty(ns)
-    r4 = np.empty(ns)
-    r5 = np.empty(ns)
-    dy = np.empty(ns)
-    sw_old = np.empty(N_SWITCHES)
-    sw_new = np.empty(N_SWITCHES)
-    sw_mid = np.empty(N_SWITCHES)
-    mode = np.empty(N_SWITCHES)
+    k1 = vectors[0]
+    k2 = vectors[1]
+    k3 = vectors[2]
+    k4 = vectors[3]
+    k5 = vectors[4]
+    k6 = vectors[5]
+    k7 = vectors[6]
+    ytmp = vectors[7]
+    ynew = vectors[8]
+    yint = vectors[9]
+    r2 = vectors[10]
+    r3 = vectors[11]
+    r4 = vectors[12]
+    r5 = vectors[13]
+    dy = vectors[14]
+    sw_old = switch_vectors[0]
+    sw_new = switch_vectors[1]
+    sw_mid = switch_vectors[2]
+    mode = switch_vectors[3]
+    sample_row = 0  # the peaks row of sample j (sample_rows[sample_row] <= j)
 
-    y = y0.copy()
     t = t0
     switches(y, p, sw_old)
     _mode_from_signs(sw_old, mode)
-    rhs(t, y, p, minv, hk, hc, mode, k1, aux, work)
+    rhs(t, y, p, hand, mode, k1, aux, work)
     counters[Counter.RHS_CALLS] += 1
     last_seat_s = -1.0  # when the bushing seat last changed mode
     changed = -1  # the switch that last changed mode, and when
@@ -872,26 +941,26 @@ def integrate_dopri5(y0, t0, model, control, record):
             return Status.STEP_UNDERFLOW
         for i in range(ns):
             ytmp[i] = y[i] + h * A21 * k1[i]
-        rhs(t + C2 * h, ytmp, p, minv, hk, hc, mode, k2, aux, work)
+        rhs(t + C2 * h, ytmp, p, hand, mode, k2, aux, work)
         for i in range(ns):
             ytmp[i] = y[i] + h * (A31 * k1[i] + A32 * k2[i])
-        rhs(t + C3 * h, ytmp, p, minv, hk, hc, mode, k3, aux, work)
+        rhs(t + C3 * h, ytmp, p, hand, mode, k3, aux, work)
         for i in range(ns):
             ytmp[i] = y[i] + h * (A41 * k1[i] + A42 * k2[i] + A43 * k3[i])
-        rhs(t + C4 * h, ytmp, p, minv, hk, hc, mode, k4, aux, work)
+        rhs(t + C4 * h, ytmp, p, hand, mode, k4, aux, work)
         for i in range(ns):
             ytmp[i] = y[i] + h * (A51 * k1[i] + A52 * k2[i] + A53 * k3[i] + A54 * k4[i])
-        rhs(t + C5 * h, ytmp, p, minv, hk, hc, mode, k5, aux, work)
+        rhs(t + C5 * h, ytmp, p, hand, mode, k5, aux, work)
         for i in range(ns):
             ytmp[i] = y[i] + h * (
                 A61 * k1[i] + A62 * k2[i] + A63 * k3[i] + A64 * k4[i] + A65 * k5[i]
             )
-        rhs(t + h, ytmp, p, minv, hk, hc, mode, k6, aux, work)
+        rhs(t + h, ytmp, p, hand, mode, k6, aux, work)
         for i in range(ns):
             ynew[i] = y[i] + h * (
                 A71 * k1[i] + A73 * k3[i] + A74 * k4[i] + A75 * k5[i] + A76 * k6[i]
             )
-        rhs(t + h, ynew, p, minv, hk, hc, mode, k7, aux, work)
+        rhs(t + h, ynew, p, hand, mode, k7, aux, work)
         counters[Counter.RHS_CALLS] += 6
         err = 0.0
         for i in range(ns):
@@ -953,7 +1022,7 @@ def integrate_dopri5(y0, t0, model, control, record):
                                            dy, aux, work)
                 changed, t_changed = first_k, t
                 counters[Counter.SWITCH_CROSSINGS] += 1
-                rhs(t, y, p, minv, hk, hc, mode, k1, aux, work)
+                rhs(t, y, p, hand, mode, k1, aux, work)
                 counters[Counter.RHS_CALLS] += 1
                 if t > t_count0:
                     _track_peaks(t, k1, aux, record)
@@ -986,7 +1055,9 @@ def integrate_dopri5(y0, t0, model, control, record):
             _dense(y, r2, r3, r4, r5, theta, yint)
             _sample(tj, yint, model, mode, j, record, dy, aux, work)
             if tj >= t_count0:
-                _track_peaks(tj, dy, aux, record)
+                while j >= sample_rows[sample_row + 1]:
+                    sample_row += 1
+                _track_peaks_in_row(sample_row, dy, aux, record)
             j += 1
         counters[Counter.ACCEPTED] += 1
         t = t_new
@@ -999,7 +1070,7 @@ def integrate_dopri5(y0, t0, model, control, record):
                                        aux, work)
             changed, t_changed = pending, t
             counters[Counter.SWITCH_CROSSINGS] += 1
-            rhs(t, y, p, minv, hk, hc, mode, k1, aux, work)
+            rhs(t, y, p, hand, mode, k1, aux, work)
             counters[Counter.RHS_CALLS] += 1
             if t > t_count0:
                 _track_peaks(t, k1, aux, record)
@@ -1035,9 +1106,7 @@ def integrate_rk4(y0, t0, model, steps_per_sample, deadline, record):
     fixed-step method without switch location does.
     """
     p = model.parameters
-    minv = model.hand_inverse_mass
-    hk = model.hand_stiffness
-    hc = model.hand_damping
+    hand = model.hand_coupling
     counters = record.counters
     ns = y0.shape[0]
     n_out = record.states.shape[1]
@@ -1046,8 +1115,7 @@ def integrate_rk4(y0, t0, model, steps_per_sample, deadline, record):
     h = dt_out / steps_per_sample
     n_lead = int(round((record.first_sample_s - t0) / dt_out)) * steps_per_sample
     n_total = n_lead + (n_out - 1) * steps_per_sample
-    nhand = max(minv.shape[0], 1)
-    work = np.empty(nhand)
+    work = np.empty(hand.shape[1])
     aux = np.empty(AUX_SIZE)
     k1 = np.empty(ns)
     k2 = np.empty(ns)
@@ -1072,24 +1140,24 @@ def integrate_rk4(y0, t0, model, steps_per_sample, deadline, record):
             return Status.WALL_TIME
         switches(y, p, sw)
         _mode_from_signs(sw, mode)
-        rhs(t, y, p, minv, hk, hc, mode, k1, aux, work)
+        rhs(t, y, p, hand, mode, k1, aux, work)
         if t >= t_count0:
             _track_peaks(t, k1, aux, record)
         for i in range(ns):
             ytmp[i] = y[i] + 0.5 * h * k1[i]
         switches(ytmp, p, sw)
         _mode_from_signs(sw, mode)
-        rhs(t + 0.5 * h, ytmp, p, minv, hk, hc, mode, k2, aux, work)
+        rhs(t + 0.5 * h, ytmp, p, hand, mode, k2, aux, work)
         for i in range(ns):
             ytmp[i] = y[i] + 0.5 * h * k2[i]
         switches(ytmp, p, sw)
         _mode_from_signs(sw, mode)
-        rhs(t + 0.5 * h, ytmp, p, minv, hk, hc, mode, k3, aux, work)
+        rhs(t + 0.5 * h, ytmp, p, hand, mode, k3, aux, work)
         for i in range(ns):
             ytmp[i] = y[i] + h * k3[i]
         switches(ytmp, p, sw)
         _mode_from_signs(sw, mode)
-        rhs(t + h, ytmp, p, minv, hk, hc, mode, k4, aux, work)
+        rhs(t + h, ytmp, p, hand, mode, k4, aux, work)
         for i in range(ns):
             y[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
         counters[Counter.RHS_CALLS] += 4

@@ -10,6 +10,8 @@ so a parameter without a kernel entry or an entry without a source cannot go unn
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from ..models.hammer import ToolParameters, WorkpieceParameters, orifice_area_m2
@@ -17,7 +19,7 @@ from ..models.hand_arm import HandArmModel
 from ..models.validation import quantities
 from .hammer import AUX_SIZE, N_TOOL_STATES, Counter, Model, P, Peak, Record
 
-__all__ = ["DERIVED_ENTRIES", "pack_model", "new_record", "n_states"]
+__all__ = ["DERIVED_ENTRIES", "pack_model", "hand_coupling", "new_record", "n_states"]
 
 
 def n_states(n_hand: int) -> int:
@@ -67,6 +69,12 @@ DERIVED_ENTRIES = {
     "PISTON_RUNNING": "1: the crank turns; 0 stops the piston (checks)",
     "N_HAND": "number of internal hand-arm coordinates",
     "SPIN_UP_S": "crank-speed ramp from rest [s] (0 here; set for a spin-up start)",
+    "KAPPA": "(gamma - 1)/gamma of the nozzle law [-]",
+    "INV_GAMMA": "1/gamma [-]",
+    "FLOW_SPEED_FACTOR": "2/kappa of the nozzle law [-]",
+    "CRITICAL_RATIO": "pressure ratio of a sonic throat, (2/(gamma + 1))^(1/kappa) [-]",
+    "CRITICAL_RATIO_POW_KAPPA": "CRITICAL_RATIO^kappa [-]",
+    "CRITICAL_RATIO_POW_INV_GAMMA": "CRITICAL_RATIO^(1/gamma) [-]",
 }
 
 
@@ -87,6 +95,21 @@ _unknown = set(_DECLARED) - {e.name for e in P}
 if _missing or _double or _unknown:  # pragma: no cover - a layout error, found at import
     raise ImportError(f"kernel layout: P entries without a source {sorted(_missing)}, "
                       f"filled twice {sorted(_double)}, unknown {sorted(_unknown)}")
+
+
+def _pack_nozzle_constants(p: np.ndarray) -> None:
+    """The constants of the nozzle law (Wang 2014, Eqs. 3.16-3.17) from ``p[P.GAMMA]``,
+    each by the expression the kernel used to evaluate on every call (Python floats and
+    the C library's ``pow``: the same bits)."""
+    gamma = float(p[P.GAMMA])
+    kappa = (gamma - 1.0) / gamma
+    critical = (2.0 / (gamma + 1.0)) ** (1.0 / kappa)
+    p[P.KAPPA] = kappa
+    p[P.INV_GAMMA] = 1.0 / gamma
+    p[P.FLOW_SPEED_FACTOR] = 2.0 / kappa
+    p[P.CRITICAL_RATIO] = critical
+    p[P.CRITICAL_RATIO_POW_KAPPA] = critical**kappa
+    p[P.CRITICAL_RATIO_POW_INV_GAMMA] = critical ** (1.0 / gamma)
 
 
 def pack_model(
@@ -116,12 +139,33 @@ def pack_model(
     p[P.F_PUSH] = hand.push_n
     p[P.HANDLE_REF] = handle_reference_m
     p[P.PISTON_RUNNING] = float(piston_running)
+    _pack_nozzle_constants(p)
     n = len(hand.coordinate_names)
     p[P.N_HAND] = n
-    if n:
-        minv = np.ascontiguousarray(np.linalg.inv(hand.mass_matrix), dtype=np.float64)
-    else:
-        minv = np.zeros((0, 0))
-    k = np.ascontiguousarray(hand.stiffness_matrix, dtype=np.float64).reshape(n + 1, n + 1)
-    c = np.ascontiguousarray(hand.damping_matrix, dtype=np.float64).reshape(n + 1, n + 1)
-    return Model(p, minv, k, c)
+    return Model(p, hand_coupling(hand))
+
+
+def hand_coupling(hand: HandArmModel) -> np.ndarray:
+    """The kernel's hand-arm coupling (:attr:`~hammerstudy.kernel.hammer.Model.hand_coupling`).
+
+    With ``x = [z_C - z_ref, q]``, ``v = [dz_C/dt, dq/dt]`` and the hand's (n+1)x(n+1)
+    stiffness K and damping C (index 0 the handle) and n x n mass matrix M (Ch. 2):
+    ``F_dh = -(K[0] . x + C[0] . v)`` and ``M q'' = -(K[1:] . x + C[1:] . v)``, so
+    row j of the coupling holds the coefficients of ``x_j`` (rows 0..n) and of ``v_j``
+    (rows n+1..2n+1) in ``[F_dh, q'']``. ``M^-1`` is folded in here, once per run, so
+    the right-hand side spends one multiply-add per coefficient; the products are
+    summed with ``math.fsum`` (correctly rounded, whatever the order).
+    """
+    n = len(hand.coordinate_names)
+    k = np.asarray(hand.stiffness_matrix, dtype=np.float64).reshape(n + 1, n + 1)
+    c = np.asarray(hand.damping_matrix, dtype=np.float64).reshape(n + 1, n + 1)
+    minv = np.linalg.inv(hand.mass_matrix) if n else np.zeros((0, 0))
+    coupling = np.zeros((2 * n + 2, n + 1))
+    for j in range(n + 1):
+        coupling[j, 0] = -k[0, j]
+        coupling[n + 1 + j, 0] = -c[0, j]
+        for i in range(n):
+            coupling[j, 1 + i] = -math.fsum(minv[i, m] * k[1 + m, j] for m in range(n))
+            coupling[n + 1 + j, 1 + i] = -math.fsum(minv[i, m] * c[1 + m, j]
+                                                    for m in range(n))
+    return coupling
