@@ -1,4 +1,5 @@
-"""What the benchmark scripts share: thread pinning, the machine lines, a plain table.
+"""What the benchmark scripts share: thread pinning, the machine lines, a plain table,
+a baseline revision in a temporary git worktree.
 
 Imported by the scripts in this folder (``python benchmarks/bench_*.py`` puts the
 folder on ``sys.path``). ``pin_threads`` must run before numpy is imported.
@@ -6,10 +7,14 @@ folder on ``sys.path``). ``pin_threads`` must run before numpy is imported.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import platform
 import subprocess
+import sys
+import tempfile
 import time
+from pathlib import Path
 
 THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
                     "VECLIB_MAXIMUM_THREADS", "NUMEXPR_NUM_THREADS", "NUMBA_NUM_THREADS")
@@ -84,3 +89,38 @@ def table(headers: list[str], rows: list[list[str]]) -> None:
 
 def verdict(met: bool) -> str:
     return "met" if met else "not met"
+
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def check_revision(revision: str) -> None:
+    """Exit with status 2 and one line unless ``revision`` is ``.`` (this checkout) or
+    names a commit of this repository (before anything runs)."""
+    if revision == ".":
+        return
+    found = subprocess.run(["git", "rev-parse", "--verify", "--quiet", f"{revision}^{{commit}}"],
+                           cwd=ROOT, capture_output=True, text=True)
+    if found.returncode != 0:
+        print(f"--baseline: {revision!r} is not a commit of this repository (a git revision, "
+              "or '.' for this checkout)", file=sys.stderr)
+        raise SystemExit(2)
+
+
+@contextlib.contextmanager
+def baseline_worktree(revision: str):
+    """The path of a temporary ``git worktree`` of ``revision`` (detached), removed on
+    exit; ``.`` yields this checkout itself. Its numba cache starts empty: the first
+    call there compiles the kernel (a minute), so warm it up before timing."""
+    if revision == ".":
+        yield ROOT
+        return
+    with tempfile.TemporaryDirectory(prefix="hammerstudy-baseline-") as tmp:
+        path = Path(tmp) / "baseline"
+        subprocess.run(["git", "worktree", "add", "--detach", str(path), revision],
+                       cwd=ROOT, check=True, capture_output=True)
+        try:
+            yield path
+        finally:
+            subprocess.run(["git", "worktree", "remove", "--force", str(path)], cwd=ROOT,
+                           check=False, capture_output=True)

@@ -3,6 +3,7 @@
     python benchmarks/bench_convergence.py                        # 12 points per study file
     python benchmarks/bench_convergence.py --points 2 --studies design_sensitivity   # a quick look
     python benchmarks/bench_convergence.py --rungs 1e-5,1e-7,1e-10 --mean-tolerance 0.05
+    python benchmarks/bench_convergence.py --smoke    # seconds: 1 point, 2 rungs, in-process
 
 1. Every shipped study file with factors (``hammerstudy/studies/*.yaml``; ``--studies``
    picks some) is loaded with :func:`~hammerstudy.study.study_file.load_study_file`, its
@@ -54,6 +55,7 @@ import argparse  # noqa: E402
 import math  # noqa: E402
 import os  # noqa: E402
 import platform  # noqa: E402
+import tempfile  # noqa: E402
 import time  # noqa: E402
 from collections.abc import Mapping, Sequence  # noqa: E402
 from pathlib import Path  # noqa: E402
@@ -369,14 +371,14 @@ def ladder_tasks(studies, rungs: Sequence[float], mean_tolerance: float,
 
 def run_ladder(studies, rungs: Sequence[float], mean_tolerance: float, jobs: int,
                progress: bool = True, per_rtol: float = ORBIT_TOLERANCE_PER_RTOL,
-               floor: float = ORBIT_TOLERANCE_FLOOR) -> pd.DataFrame:
+               floor: float = ORBIT_TOLERANCE_FLOOR, backend: str = "loky") -> pd.DataFrame:
     """Every point of ``studies`` at every rung on ``jobs`` workers: one frame row per
     (study, point, rtol), with the factor values as ``x.<key>`` columns."""
     from hammerstudy.study.runner import run_design
 
     tasks, keys = ladder_tasks(studies, rungs, mean_tolerance, per_rtol, floor)
     records = run_design(tasks, worker_function(), n_jobs=jobs, batch_size=1,
-                         progress=progress, desc="convergence")
+                         progress=progress, desc="convergence", backend=backend)
     values = {(name, point): rows[point] for name, _, _, _, rows in studies
               for point in range(len(rows))}
     out = []
@@ -394,7 +396,7 @@ def run_ladder(studies, rungs: Sequence[float], mean_tolerance: float, jobs: int
     return frame
 
 
-def warm_up(studies, jobs: int) -> None:
+def warm_up(studies, jobs: int, backend: str = "loky") -> None:
     """Load numba's cache in every worker (a nominal-ish point at the default rtol), so
     that no measured row pays for it."""
     from hammerstudy.study.runner import run_design
@@ -403,7 +405,7 @@ def warm_up(studies, jobs: int) -> None:
     task = {"overrides": list(overrides), "values": dict(rows[0]),
             "settings": {}, "metrics": list(metrics)}
     run_design([task] * (2 * jobs), worker_function(), n_jobs=jobs, batch_size=1,
-               progress=False)
+               progress=False, backend=backend)
 
 
 # ------------------------------------------------------------------------------------
@@ -536,7 +538,19 @@ def main() -> None:
     parser.add_argument("--jobs", type=int, default=2, help="worker processes (2)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the sample (0)")
     parser.add_argument("--out", default=DEFAULT_OUT, help=f"per-row CSV ({DEFAULT_OUT})")
+    parser.add_argument("--smoke", action="store_true",
+                        help="1 point of lab_handle_calibration at rtol 1e-5 and 1e-6, in "
+                             "this process (run_design's sequential backend), the CSV in a "
+                             "temporary directory: seconds, to check that the script runs")
     args = parser.parse_args()
+    backend = "loky"
+    smoke_dir = None
+    if args.smoke:
+        smoke_dir = tempfile.TemporaryDirectory(prefix="bench-convergence-")
+        args.points, args.rungs, args.studies, args.jobs = 1, "1e-5,1e-6", \
+            "lab_handle_calibration", 1
+        args.out = str(Path(smoke_dir.name) / "convergence.csv")
+        backend = "sequential"
     rungs = sorted({float(r) for r in args.rungs.split(",") if r.strip()}, reverse=True)
     if len(rungs) < 2:
         parser.error("--rungs: give at least two rtol values")
@@ -564,11 +578,11 @@ def main() -> None:
     total = sum(len(s[4]) for s in studies) * len(rungs)
     print(f"  {total} runs ({sum(len(s[4]) for s in studies)} points x {len(rungs)} rungs)\n")
 
-    warm_up(studies, args.jobs)
+    warm_up(studies, args.jobs, backend)
     start = time.perf_counter()
     frame = run_ladder(studies, rungs, args.mean_tolerance, args.jobs,
-                       per_rtol=args.orbit_tolerance_per_rtol,
-                       floor=args.orbit_tolerance_floor)
+                       progress=not args.smoke, per_rtol=args.orbit_tolerance_per_rtol,
+                       floor=args.orbit_tolerance_floor, backend=backend)
     elapsed = time.perf_counter() - start
     compared = compare(frame, {s[0]: s[3] for s in studies})
     summary = rung_summary(compared)
@@ -621,6 +635,8 @@ def main() -> None:
           f"ladder on {args.jobs} workers ({elapsed / len(compared):.2f} s per run)")
     print(f"  date {time.strftime('%Y-%m-%d %H:%M:%S %Z')}; load average (1, 5, 15 min) "
           f"at end: {_common.load_average()}")
+    if smoke_dir is not None:
+        smoke_dir.cleanup()
 
 
 if __name__ == "__main__":

@@ -2,6 +2,7 @@
 
     python benchmarks/bench_rows.py                          # 96 points, baseline 77d81f7
     python benchmarks/bench_rows.py --points 32 --baseline HEAD~3
+    python benchmarks/bench_rows.py --smoke       # seconds: 2 points, this checkout twice
 
 A seeded uniform sample of ``studies/design_sensitivity.yaml`` (the Chapter-4 space) is
 run by this checkout and by the baseline revision (a temporary ``git worktree``), each
@@ -28,7 +29,6 @@ import os  # noqa: E402
 import platform  # noqa: E402
 import subprocess  # noqa: E402
 import sys  # noqa: E402
-import tempfile  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
@@ -136,20 +136,21 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=11)
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--baseline", default="77d81f7",
-                        help="git revision to compare with (default: before the long-run means)")
+                        help="git revision to compare with (default: before the long-run "
+                             "means; '.': this checkout against itself, the comparison's "
+                             "noise)")
+    parser.add_argument("--smoke", action="store_true",
+                        help="2 points (seed 0) on 1 worker per version, this checkout as "
+                             "its own baseline: seconds, to check that the script runs")
     args = parser.parse_args()
+    if args.smoke:  # seed 0's first two points: one periodic, one quasi-periodic row
+        args.points, args.seed, args.jobs, args.baseline = 2, 0, 1, "."
+    _common.check_revision(args.baseline)
     points = sample_points(args.points, args.seed)
-    with tempfile.TemporaryDirectory() as tmp:
-        base = Path(tmp) / "baseline"
-        subprocess.run(["git", "worktree", "add", "--detach", str(base), args.baseline],
-                       cwd=ROOT, check=True, capture_output=True)
-        try:
-            start = time.perf_counter()
-            results = run_points({"baseline": base, "this checkout": ROOT}, points, args.jobs)
-            elapsed = time.perf_counter() - start
-        finally:
-            subprocess.run(["git", "worktree", "remove", "--force", str(base)], cwd=ROOT,
-                           check=False, capture_output=True)
+    with _common.baseline_worktree(args.baseline) as base:
+        start = time.perf_counter()
+        results = run_points({"baseline": base, "this checkout": ROOT}, points, args.jobs)
+        elapsed = time.perf_counter() - start
     print(f"{args.points} points of design_sensitivity (seed {args.seed}), {args.jobs} workers "
           f"per version, {elapsed:.0f} s; {platform.processor() or platform.machine()}, "
           f"{os.cpu_count()} cores, load {os.getloadavg()[0]:.1f}, "
@@ -170,9 +171,10 @@ def main() -> None:
            for name, rows in results.items()}
     ratio = walls["this checkout"] / walls["baseline"]
     print(f"ratio this checkout / baseline: all rows {ratio:.2f}x (target <= 1.5x); the "
-          f"{len(both)} rows periodic in both: "
-          f"{periodic['this checkout'] / periodic['baseline']:.2f}x per row (target <= 1x), "
-          f"RHS calls {rhs['this checkout'] / rhs['baseline']:.2f}x")
+          f"{len(both)} rows periodic in both: " + (
+              f"{periodic['this checkout'] / periodic['baseline']:.2f}x per row (target <= "
+              f"1x), RHS calls {rhs['this checkout'] / rhs['baseline']:.2f}x" if both
+              else "none"))
 
 
 if __name__ == "__main__":

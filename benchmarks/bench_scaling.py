@@ -2,6 +2,7 @@
 
     python benchmarks/bench_scaling.py               # the 1 408 rows of design_sensitivity, N = 128
     python benchmarks/bench_scaling.py --rows 88     # its first 88 rows, a quick look
+    python benchmarks/bench_scaling.py --smoke       # seconds: 2 rows, 1 worker per executor
 
 The rows are those of ``python -m hammerstudy study=sobol study.design=design_sensitivity
 study.n=128`` (9 factors, Sobol N = 128 without second order: 128 x 11 = 1 408 rows,
@@ -124,22 +125,24 @@ def loopback_cluster(n_workers: int, workdir: Path):
         log.close()
 
 
-def _warm(index: int, row: dict) -> dict:
-    """Warm-up task: this worker's numba cache loaded, then 2 s of nothing, so that the
-    next warm-up task goes to a worker not warmed yet."""
+def _warm(index: int, row: dict, pause_s: float = 2.0) -> dict:
+    """Warm-up task: this worker's numba cache loaded, then ``pause_s`` of nothing, so
+    that the next warm-up task goes to a worker not warmed yet."""
     import hammerstudy as hs
 
     hs.simulate_case(hs.default_case())
-    time.sleep(2.0)
+    time.sleep(pause_s)
     return {"pid": os.getpid()}
 
 
 def timed(rows, evaluate, workers: int, **how) -> tuple[float, list[dict]]:
     """Wall time and records of ``run_design`` over ``rows``, after a warm-up of every
-    worker (the pool or cluster started, numba's cache loaded: ``_warm``)."""
+    worker (the pool or cluster started, numba's cache loaded: ``_warm``; one worker
+    needs no pause)."""
     from hammerstudy.study.runner import run_design
 
-    warmed = run_design([{}] * (2 * workers), _warm, progress=False, batch_size=1, **how)
+    warm = functools.partial(_warm, pause_s=2.0 if workers > 1 else 0.0)
+    warmed = run_design([{}] * (2 * workers), warm, progress=False, batch_size=1, **how)
     if len({r["pid"] for r in warmed}) < workers:
         print(f"  (warm-up reached {len({r['pid'] for r in warmed})} of {workers} workers)")
     start = time.perf_counter()
@@ -155,14 +158,15 @@ def comparable(records: list[dict]):
     return pd.DataFrame([{k: v for k, v in r.items() if k not in VOLATILE} for r in records])
 
 
-def store_write_cost(records: list[dict], workdir: Path, batch: int) -> float:
-    """Seconds the client takes to write one part of ``batch`` records (median of 9)."""
+def store_write_cost(records: list[dict], workdir: Path, batch: int, repeats: int = 9) -> float:
+    """Seconds the client takes to write one part of ``batch`` records (median of
+    ``repeats``)."""
     from hammerstudy.study.store import RunStore
 
     store = RunStore(workdir / "store")
     part = (records * (batch // max(1, len(records)) + 1))[:batch]
     times = []
-    for _ in range(9):
+    for _ in range(repeats):
         start = time.perf_counter()
         store.write_part(part)
         times.append(time.perf_counter() - start)
@@ -187,7 +191,13 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--rows", type=int, default=0,
                         help="run only the first ROWS rows of the 1 408 (0: all)")
+    parser.add_argument("--smoke", action="store_true",
+                        help="the first 2 rows on 1 worker of each executor: seconds, to "
+                             "check that the script runs (the figures mean little)")
     args = parser.parse_args()
+    workers = (1,) if args.smoke else (1, 2)
+    if args.smoke:
+        args.rows = 2
     for line in _common.machine_lines():
         print(line)
     from hammerstudy.study.session import evaluate_row
@@ -205,25 +215,26 @@ def main() -> None:
     print(f"bare loop over simulate_case: {t0:.1f} s, {1e3 * t0 / n:.0f} ms a row "
           f"(load {_common.load_average()})", flush=True)
     runs: dict[tuple[str, int], tuple[float, list[dict]]] = {}
-    for k in (1, 2):
+    for k in workers:
         runs[("loky", k)] = timed(rows, evaluate, k, n_jobs=k)
         print(f"loky {k}: {runs[('loky', k)][0]:.1f} s (load {_common.load_average()})",
               flush=True)
     with tempfile.TemporaryDirectory() as tmp:
         workdir = Path(tmp)
-        for k in (1, 2):
+        for k in workers:
             with loopback_cluster(k, workdir) as address:
                 runs[("dask", k)] = timed(rows, evaluate, k, backend="dask",
                                           dask_address=address)
                 print(f"dask {k}: {runs[('dask', k)][0]:.1f} s (load "
                       f"{_common.load_average()})", flush=True)
                 if k == 1:
-                    per_task = scheduler_round_trip(address)
+                    per_task = scheduler_round_trip(address, 20 if args.smoke else 400)
         reference = comparable(runs[("loky", 1)][1])
         same = all(comparable(records).equals(reference) for _, records in runs.values())
         # a part per batch: 32 rows is the runner's largest batch; a study spread over
         # many workers gets smaller ones (about 8 batches per worker)
-        per_part = {b: store_write_cost(runs[("loky", 1)][1], workdir, b) for b in (1, 8, 32)}
+        per_part = {b: store_write_cost(runs[("loky", 1)][1], workdir, b,
+                                        3 if args.smoke else 9) for b in (1, 8, 32)}
 
     print()
     table = []

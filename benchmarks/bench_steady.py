@@ -2,6 +2,7 @@
 
     python benchmarks/bench_steady.py                    # 64 points, then a 1 408-run Sobol study
     python benchmarks/bench_steady.py --points 16 --sobol-n 0   # quick look, no Sobol study
+    python benchmarks/bench_steady.py --smoke            # seconds: 2 points in-process, no study
 
 1. A seeded random sample (``--points``, ``--seed``) of the factors of
    ``hammerstudy/studies/design_sensitivity.yaml`` (``hammerstudy.study.robustness.
@@ -65,11 +66,13 @@ def evaluate(index: int, row: dict, *, case, settings: dict) -> dict:
             "wall_s": wall, **{f"stat.{k}": float(v) for k, v in result.stats.items()}}
 
 
-def run_points(case, rows: list[dict], jobs: int, rounds: int) -> tuple[dict, dict]:
+def run_points(case, rows: list[dict], jobs: int, rounds: int,
+               backend: str = "loky") -> tuple[dict, dict]:
     """Both methods over ``rows`` in alternating rounds: ``({method: frame}, {method:
     elapsed s})``."""
     warm = functools.partial(evaluate, case=case, settings={})
-    run_design(rows[: 2 * jobs], warm, n_jobs=jobs, batch_size=1, progress=False)
+    run_design(rows[: 2 * jobs], warm, n_jobs=jobs, batch_size=1, progress=False,
+               backend=backend)
     records = {m: [] for m in METHODS}
     elapsed = dict.fromkeys(METHODS, 0.0)
     chunks = np.array_split(np.arange(len(rows)), rounds)
@@ -78,7 +81,7 @@ def run_points(case, rows: list[dict], jobs: int, rounds: int) -> tuple[dict, di
             fn = functools.partial(evaluate, case=case, settings=settings)
             start = time.perf_counter()
             out = run_design([rows[i] for i in chunk], fn, n_jobs=jobs, progress=False,
-                             sample_indices=[int(i) for i in chunk])
+                             sample_indices=[int(i) for i in chunk], backend=backend)
             elapsed[method] += time.perf_counter() - start
             records[method] += out
     frames = {m: pd.DataFrame(r).sort_values("sample_index").reset_index(drop=True)
@@ -153,7 +156,13 @@ def main() -> None:
                         help="rounds alternating the two methods (4)")
     parser.add_argument("--sobol-n", type=int, default=128,
                         help="Saltelli base samples of the timed study (128: 1 408 runs; 0 skips)")
+    parser.add_argument("--smoke", action="store_true",
+                        help="2 points in this process (run_design's sequential backend) "
+                             "in 1 round, no Sobol study: seconds, to check that the script "
+                             "runs (the figures mean little)")
     args = parser.parse_args()
+    if args.smoke:
+        args.points, args.jobs, args.rounds, args.sobol_n = 2, 1, 1, 0
     print(f"hammerstudy steady-state benchmark: {args.points} random points of {DESIGN} "
           f"(seed {args.seed}), {args.jobs} workers")
     for line in _common.machine_lines():
@@ -168,7 +177,8 @@ def main() -> None:
           f"orbit_tolerance={s.orbit_tolerance:g}, max_settle_s={s.max_settle_s:g}, "
           f"measure_s={s.measure_s:g} (fallback window); window: duration_s={s.duration_s:g}, "
           f"measure_s={s.measure_s:g}; starts {list(s.starts)}\n")
-    frames, elapsed = run_points(case, rows, args.jobs, min(args.rounds, args.points))
+    frames, elapsed = run_points(case, rows, args.jobs, min(args.rounds, args.points),
+                                 backend="sequential" if args.smoke else "loky")
     orbit, window = frames["orbit"], frames["window"]
     orbit["label"] = [label(r) for _, r in orbit.iterrows()]
     for method, frame in frames.items():

@@ -2,6 +2,7 @@
 
     python benchmarks/bench_study.py            # 11 264 runs (N = 1024, 9 factors)
     python benchmarks/bench_study.py --n 128    # 1 408 runs, a quick look
+    python benchmarks/bench_study.py --smoke    # seconds: a 22-run study on 1 worker
 
 Measured in one process, on the study file ``studies/design_sensitivity.yaml`` with
 the default configuration (2 s simulated per run, last 0.5 s measured):
@@ -24,6 +25,7 @@ _common.pin_threads()
 
 import argparse  # noqa: E402
 import shutil  # noqa: E402
+import tempfile  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
@@ -35,18 +37,19 @@ OUT = Path("outputs/bench_study")
 TARGET_S = 150.0  # a 10 000-run Sobol study on the 2 cores
 
 
-def timed_study(n: int, jobs: int, name: str, extra: list[str]) -> tuple[float, int, int]:
+def timed_study(n: int, jobs: int, name: str, extra: list[str],
+                out: Path = OUT) -> tuple[float, int, int]:
     overrides = [
         "study=sobol",
         "study.design=design_sensitivity",
         f"study.n={n}",
         f"study.n_jobs={jobs}",
         f"study.name={name}",
-        f"study.store_dir={OUT}",
+        f"study.store_dir={out}",
         "study.impute=mean",  # a few failed rows must not stop the analysis being timed
         *extra,
     ]
-    shutil.rmtree(OUT / name, ignore_errors=True)
+    shutil.rmtree(out / name, ignore_errors=True)
     cfg = compose(overrides)
     start = time.perf_counter()
     root = run_study(cfg, overrides, {"study": "sobol"})
@@ -55,17 +58,46 @@ def timed_study(n: int, jobs: int, name: str, extra: list[str]) -> tuple[float, 
     return wall, len(frame), int((frame["status"] == "failed").sum())
 
 
+def smoke(extra: list[str]) -> None:
+    """One 22-run study (N = 2) on 1 worker in a temporary store, without its report
+    (its plots take longer than the runs), printed as a table: that the script's path
+    through the study runs, in seconds."""
+    from hammerstudy.app import studies
+
+    with tempfile.TemporaryDirectory(prefix="bench-study-") as tmp:
+        write_report, studies.write_design_report = studies.write_design_report, _no_report
+        try:
+            wall, rows, failed = timed_study(2, 1, "smoke", ["study.progress=false", *extra],
+                                             Path(tmp))
+        finally:
+            studies.write_design_report = write_report
+    _common.table(["study", "runs", "failed", "workers", "wall s", "runs/s"],
+                  [["sobol N=2 (--smoke, no report)", str(rows), str(failed), "1",
+                    f"{wall:.1f}", f"{rows / wall:.1f}"]])
+
+
+def _no_report(run) -> None:
+    """``--smoke``: the study's report is not written."""
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--n", type=int, default=1024, help="Saltelli base samples (power of 2)")
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--subset", type=int, default=32, help="base samples for calibration")
+    parser.add_argument("--smoke", action="store_true",
+                        help="one 22-run study on 1 worker in a temporary store: seconds, "
+                             "to check that the script runs (the figures mean little)")
     parser.add_argument(
         "extra", nargs="*", help="further overrides, e.g. 'sim.starts=[continuation]'"
     )
     args = parser.parse_args()
     for line in _common.machine_lines():
         print(line)
+    if args.smoke:
+        smoke(args.extra)
+        print(f"load average (1, 5, 15 min) at end: {_common.load_average()}")
+        return
     # warm-up: compile/load the numba cache in the parent and start the workers
     timed_study(4, 2, "warmup", args.extra)
     t1, rows1, _ = timed_study(args.subset, 1, "calibrate-1", args.extra)

@@ -242,7 +242,8 @@ class Counter(IntEnum):
     STOP_TIME_S = 6  # where the integration ended [s]
     EVENT_RETRIES = 7  # steps redone to end at a located switch
     SWITCH_CROSSINGS = 8  # mode changes at located switches
-    SIZE = 9
+    STEPS_AT_MAX_STEP = 9  # accepted steps as long as StepControl.max_step_s allows
+    SIZE = 10
 
 
 class Peak(IntEnum):
@@ -1060,6 +1061,8 @@ def _dopri5(y, t0, model, control, record, vectors, switch_vectors, aux, work, s
                 _track_peaks_in_row(sample_row, dy, aux, record)
             j += 1
         counters[Counter.ACCEPTED] += 1
+        if h >= control.max_step_s:
+            counters[Counter.STEPS_AT_MAX_STEP] += 1
         t = t_new
         for i in range(ns):
             y[i] = ynew[i]
