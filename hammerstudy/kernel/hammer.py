@@ -55,6 +55,7 @@ __all__ = [
     "Record",
     "STATUS_MESSAGES",
     "N_TOOL_STATES",
+    "crank_sincos",
     "nozzle_mass_flux",
     "orifice_open_fraction",
     "rhs",
@@ -131,7 +132,14 @@ class P(IntEnum):
     CRITICAL_RATIO = 50  # (2/(gamma + 1))^(1/kappa), the pressure ratio of a sonic throat [-]
     CRITICAL_RATIO_POW_KAPPA = 51  # CRITICAL_RATIO^kappa [-]
     CRITICAL_RATIO_POW_INV_GAMMA = 52  # CRITICAL_RATIO^(1/gamma) [-]
-    SIZE = 53
+    # reciprocals of the masses and of the plastic damping (a product is cheaper than a
+    # quotient, and the right-hand side divides by each on every call)
+    INV_M_C = 53  # 1/M_C [1/kg]
+    INV_M_S = 54  # 1/M_S [1/kg]
+    INV_M_B = 55  # 1/M_B [1/kg]
+    INV_M_T = 56  # 1/M_T [1/kg]
+    INV_C_P = 57  # 1/C_P [m/(N s)]
+    SIZE = 58
 
 
 class S(IntEnum):
@@ -344,6 +352,47 @@ def nozzle_mass_flux(p_up, rho_up, ratio_pow_kappa, ratio_pow_inv_gamma, speed_f
     return rho_up * ratio_pow_inv_gamma * speed
 
 
+#: fdlibm's minimax coefficients of sin and cos on [-pi/4, pi/4] (k_sin.c, k_cos.c;
+#: Sun Microsystems 1993, freely distributable) and its Cody-Waite split of pi/2.
+_SIN = (-1.66666666666666324348e-01, 8.33333333332248946124e-03, -1.98412698298579493134e-04,
+        2.75573137070700676789e-06, -2.50507602534068634195e-08, 1.58969099521155010221e-10)
+_COS = (4.16666666666666019037e-02, -1.38888888888741095749e-03, 2.48015872894767294178e-05,
+        -2.75573143513906633035e-07, 2.08757232129817482790e-09, -1.13596475577881948265e-11)
+_PIO2_HI = 1.57079632673412561417e+00  # pi/2 to 33 bits: n * _PIO2_HI is exact for n < 2^20
+_PIO2_LO = 6.07710050650619224932e-11  # pi/2 - _PIO2_HI
+_TWO_OVER_PI = 6.36619772367581382433e-01
+#: Beyond this angle [rad] the two-part reduction is not exact: the C library's.
+CRANK_SINCOS_LIMIT_RAD = 1.0e6
+
+
+@nb.njit(cache=True, inline="always")
+def crank_sincos(theta):
+    """``(sin theta, cos theta)`` of the crank angle [rad], both from one reduction.
+
+    Two calls of the C library cost a sixth of the right-hand side; this is fdlibm's
+    method (theta = n pi/2 + y, |y| <= pi/4, the two kernel polynomials, the quadrant
+    from n mod 4), within 1.2e-16 of ``math.sin`` / ``math.cos`` for |theta| <
+    :data:`CRANK_SINCOS_LIMIT_RAD` (``tests/test_kernel.py``), the C library's beyond.
+    """
+    if not (abs(theta) < CRANK_SINCOS_LIMIT_RAD):
+        return math.sin(theta), math.cos(theta)
+    n = math.floor(theta * _TWO_OVER_PI + 0.5)
+    y = (theta - n * _PIO2_HI) - n * _PIO2_LO
+    z = y * y
+    sin_y = y + z * y * (_SIN[0] + z * (_SIN[1] + z * (_SIN[2] + z * (_SIN[3] + z * (
+        _SIN[4] + z * _SIN[5])))))
+    cos_y = 1.0 - (0.5 * z - z * (z * (_COS[0] + z * (_COS[1] + z * (_COS[2] + z * (
+        _COS[3] + z * (_COS[4] + z * _COS[5])))))))
+    quadrant = int(n) & 3
+    if quadrant == 0:
+        return sin_y, cos_y
+    if quadrant == 1:
+        return cos_y, -sin_y
+    if quadrant == 2:
+        return -sin_y, -cos_y
+    return -cos_y, sin_y
+
+
 @nb.njit(cache=True, _nrt=False)
 def rhs(t, y, p, hand, mode, dydt, aux, work):
     """Time derivative of the state, Wang (2014) Eqs. 3.1-3.29 with the hand of Ch. 2.
@@ -382,8 +431,7 @@ def rhs(t, y, p, hand, mode, dydt, aux, work):
     else:
         crank_speed = omega
         theta = omega * (t - 0.5 * ramp) + p[P.CRANK_PHASE]
-    s = math.sin(theta)
-    c = math.cos(theta)
+    s, c = crank_sincos(theta)
     root = math.sqrt(l_rod * l_rod - r * r * s * s)
     z_pc = root - r * c
     v_pc = crank_speed * r * s * (1.0 - r * c / root)
@@ -443,8 +491,10 @@ def rhs(t, y, p, hand, mode, dydt, aux, work):
         choked_orifice = p[P.CHOKED] > 0.5
         subsonic_flux = 0.0
         if not sonic or (area_orifice > 0.0 and not choked_orifice):
-            subsonic_flux = nozzle_mass_flux(p_up, rho_up, ratio ** p[P.KAPPA],
-                                             ratio ** p[P.INV_GAMMA], speed_factor)
+            # r^kappa = r / r^(1/gamma): one power, not two
+            ratio_pow_inv_gamma = ratio ** p[P.INV_GAMMA]
+            subsonic_flux = nozzle_mass_flux(p_up, rho_up, ratio / ratio_pow_inv_gamma,
+                                             ratio_pow_inv_gamma, speed_factor)
         choked_flux = subsonic_flux
         if sonic and (leak_area > 0.0 or (area_orifice > 0.0 and choked_orifice)):
             choked_flux = nozzle_mass_flux(p_up, rho_up, p[P.CRITICAL_RATIO_POW_KAPPA],
@@ -489,7 +539,7 @@ def rhs(t, y, p, hand, mode, dydt, aux, work):
         f_tg = 0.0
     else:
         f_tg = p[P.K_E] * elastic
-    dz_e = (f_tg - p[P.K_P] * z_e) / p[P.C_P]
+    dz_e = (f_tg - p[P.K_P] * z_e) * p[P.INV_C_P]
 
     # Hand-arm (Ch. 2): [F_dh, q''] = coupling . [z_c - z_ref, q, dz_c, dq], column by
     # column (the hand's rows are accumulated side by side)
@@ -520,10 +570,10 @@ def rhs(t, y, p, hand, mode, dydt, aux, work):
     if seat > SEAT_HELD - 0.5:  # the spring force that keeps the bolt with the body
         f_spring = (body_force / p[P.M_C] - bolt_force / p[P.M_B]) / (
             1.0 / p[P.M_B] + 1.0 / p[P.M_C])
-    a_body = (body_force - f_spring) / p[P.M_C]
-    a_striker = (p[P.M_S] * g + pressure_force - f_fs - f_sb) / p[P.M_S]
-    a_bolt = (bolt_force + f_spring) / p[P.M_B]
-    a_bit = (p[P.M_T] * g + f_bt - f_ft - f_tg) / p[P.M_T]
+    a_body = (body_force - f_spring) * p[P.INV_M_C]
+    a_striker = (p[P.M_S] * g + pressure_force - f_fs - f_sb) * p[P.INV_M_S]
+    a_bolt = (bolt_force + f_spring) * p[P.INV_M_B]
+    a_bit = (p[P.M_T] * g + f_bt - f_ft - f_tg) * p[P.INV_M_T]
 
     dydt[S.Z_BODY] = v_c
     dydt[S.Z_STRIKER] = y[S.V_STRIKER]

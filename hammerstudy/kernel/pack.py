@@ -75,6 +75,11 @@ DERIVED_ENTRIES = {
     "CRITICAL_RATIO": "pressure ratio of a sonic throat, (2/(gamma + 1))^(1/kappa) [-]",
     "CRITICAL_RATIO_POW_KAPPA": "CRITICAL_RATIO^kappa [-]",
     "CRITICAL_RATIO_POW_INV_GAMMA": "CRITICAL_RATIO^(1/gamma) [-]",
+    "INV_M_C": "1/M_C [1/kg]",
+    "INV_M_S": "1/M_S [1/kg]",
+    "INV_M_B": "1/M_B [1/kg]",
+    "INV_M_T": "1/M_T [1/kg]",
+    "INV_C_P": "1/C_P [m/(N s)]",
 }
 
 
@@ -140,6 +145,9 @@ def pack_model(
     p[P.HANDLE_REF] = handle_reference_m
     p[P.PISTON_RUNNING] = float(piston_running)
     _pack_nozzle_constants(p)
+    for inverse, entry in ((P.INV_M_C, P.M_C), (P.INV_M_S, P.M_S), (P.INV_M_B, P.M_B),
+                           (P.INV_M_T, P.M_T), (P.INV_C_P, P.C_P)):
+        p[inverse] = 1.0 / p[entry]
     n = len(hand.coordinate_names)
     p[P.N_HAND] = n
     return Model(p, hand_coupling(hand))
