@@ -7,8 +7,8 @@ indexes a numpy array (a numpy scalar per read), which made one call ~3x slower 
 plain Python and flattered the kernel. So the source of ``rhs``, ``switches`` and the
 helpers they call is rewritten once, mechanically, into plain Python (:func:`build`):
 
-* ``P.X``, ``S.X``, ``A.X``, ``Switch.X`` and the module constants become integer or
-  float literals;
+* ``P.X``, ``S.X``, ``A.X``, ``Switch.X`` and the module's integer constants become
+  literals (its float constants are passed as they are);
 * ``m[i, j]`` becomes ``m[i][j]`` and ``m.shape[k]`` ``len(...)``, so that the arrays
   can be Python lists (:class:`PythonRHS` passes lists);
 * nothing else changes: the same statements, the same floating-point operations in the
@@ -28,7 +28,8 @@ import numpy as np
 from hammerstudy.kernel import hammer as kernel
 
 #: The jitted functions rewritten, callees first.
-FUNCTIONS = ("orifice_open_fraction", "nozzle_mass_flux", "switches", "rhs")
+FUNCTIONS = ("orifice_open_fraction", "nozzle_mass_flux", "subsonic_mass_flux",
+             "choked_mass_flux", "crank_sincos", "switches", "rhs")
 ENUMS = {"P": kernel.P, "S": kernel.S, "A": kernel.A, "Switch": kernel.Switch}
 CONSTANTS = {"N_TOOL_STATES": kernel.N_TOOL_STATES, "SEAT_HELD": kernel.SEAT_HELD}
 
@@ -69,6 +70,9 @@ class _Literals(ast.NodeTransformer):
 def build() -> dict:
     """The rewritten functions, ``{name: function}``."""
     namespace: dict = {"math": math}
+    # the module's numeric constants (the sincos coefficients and limits), as they are
+    namespace.update({name: value for name, value in vars(kernel).items()
+                      if isinstance(value, float | tuple) and not name.startswith("__")})
     for name in FUNCTIONS:
         tree = ast.parse(textwrap.dedent(inspect.getsource(getattr(kernel, name).py_func)))
         tree.body[0].decorator_list = []

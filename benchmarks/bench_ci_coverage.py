@@ -2,7 +2,7 @@
 
     python benchmarks/bench_ci_coverage.py                 # 160 points of design_sensitivity
     python benchmarks/bench_ci_coverage.py --points 400 --factor 10
-    python benchmarks/bench_ci_coverage.py --smoke         # seconds: 6 points, 2x longer
+    python benchmarks/bench_ci_coverage.py --smoke         # seconds: 4 points, 2x longer
 
 A motion without a stable period is measured as long-run means with 95 % confidence
 half-widths (``<metric>_ci95``, batch means; docs/model.md, "Measuring a motion"). If
@@ -73,10 +73,11 @@ def main() -> None:
                         help="how many times longer the reference run measures")
     parser.add_argument("--seed", type=int, default=22)
     parser.add_argument("--jobs", type=int, default=2)
-    parser.add_argument("--smoke", action="store_true", help="6 points, factor 2")
+    parser.add_argument("--smoke", action="store_true",
+                        help="4 points, factor 2, in this process (no workers): seconds")
     args = parser.parse_args()
     if args.smoke:
-        args.points, args.factor = 6, 2.0
+        args.points, args.factor, args.jobs = 4, 2.0, 1
 
     from joblib import Parallel, delayed
 

@@ -24,6 +24,8 @@ import _common
 _common.pin_threads()
 
 import argparse  # noqa: E402
+import contextlib  # noqa: E402
+import io  # noqa: E402
 import json  # noqa: E402
 import os  # noqa: E402
 import platform  # noqa: E402
@@ -105,17 +107,21 @@ def run_points(paths: dict[str, Path], points: list[dict], jobs: int) -> dict[st
 
 def summarise(rows: list[dict], jobs: int) -> list[str]:
     total = sum(r["wall_s"] for r in rows)
-    lines = [f"  {'orbit':15s}{'rows':>6s}{'wall/row':>10s}{'share':>8s}  revolutions per row "
-             f"({', '.join(STAGES)}){'':4s}RHS calls/row"]
+    table = []
     for orbit in sorted({r["orbit"] for r in rows}):
         group = [r for r in rows if r["orbit"] == orbit]
         wall = sum(r["wall_s"] for r in group)
         revs = [np.mean([r["stats"].get(f"{s}_revs", 0.0) for r in group]) for s in STAGES]
         rhs = np.mean([sum(v for k, v in r["stats"].items() if k.endswith("_rhs_calls"))
                        for r in group])
-        lines.append(f"  {orbit:15s}{len(group):6d}{1e3 * wall / len(group):8.1f}ms"
-                     f"{100 * wall / total:7.1f}%  " + " / ".join(f"{v:.0f}" for v in revs)
-                     + f"{rhs:14.0f}")
+        table.append([orbit, str(len(group)), f"{1e3 * wall / len(group):.1f}",
+                      f"{100 * wall / total:.1f}", " / ".join(f"{v:.0f}" for v in revs),
+                      f"{rhs:.0f}"])
+    printed = io.StringIO()
+    with contextlib.redirect_stdout(printed):
+        _common.table(["orbit", "rows", "wall ms/row", "share %",
+                       f"revolutions per row ({', '.join(STAGES)})", "RHS calls/row"], table)
+    lines = ["  " + line for line in printed.getvalue().splitlines()]
     lines.append(f"  all {len(rows)} rows: {1e3 * total / len(rows):.1f} ms per row of worker "
                  f"time; a 10 000-run study on {jobs} workers: "
                  f"{10_000 * total / len(rows) / jobs / 60:.1f} min")

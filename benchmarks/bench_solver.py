@@ -3,7 +3,7 @@
     python benchmarks/bench_solver.py                       # about 1-2 minutes
     python benchmarks/bench_solver.py --baseline b30d881    # and before/after in one run
     python benchmarks/bench_solver.py --rtol 1e-6 tool.leak_area_m2=0
-    python benchmarks/bench_solver.py --smoke               # seconds: a 0.1 s window
+    python benchmarks/bench_solver.py --smoke               # seconds: a 0.1 s window at 20 kHz
 
 Everything runs in one process, one thing after another (BLAS, OpenMP and numba threads
 pinned to 1), on the default configuration (plus any overrides given) with the fixed
@@ -322,7 +322,7 @@ def run_located(problem: Problem, y0: np.ndarray, method: str, rtol: float,
 
 
 # ------------------------------------------------------------------ one RHS call
-@numba.njit
+@numba.njit(cache=True)
 def _rhs_loop(function, times, states, modes, p, hand, repeats):
     ns = states.shape[1]
     dy, aux = np.empty(ns), np.empty(kernel.AUX_SIZE)
@@ -363,7 +363,7 @@ def rhs_costs(problem: Problem, states: np.ndarray, functions: dict, smoke: bool
     f = PythonRHS(model, states.shape[1], functions)
     dy, aux = np.empty(states.shape[1]), np.empty(kernel.AUX_SIZE)
     work = np.empty(model.hand_coupling.shape[1])
-    subset = range(0, states.shape[0], max(states.shape[0] // 5000, 1))
+    subset = range(0, states.shape[0], max(states.shape[0] // (500 if smoke else 5000), 1))
     for j in subset:
         kernel.rhs(times[j], states[j], model.parameters, model.hand_coupling, modes[j], dy,
                    aux, work)
@@ -478,8 +478,8 @@ def main() -> None:
     parser.add_argument("--rounds", type=int, default=5,
                         help="rounds of the before/after comparison (5)")
     parser.add_argument("--smoke", action="store_true",
-                        help="a 0.1 s window, one call of each: seconds, to check that "
-                             "the script runs (the figures mean little)")
+                        help="a 0.1 s window sampled at 20 kHz, one call of each: seconds, "
+                             "to check that the script runs (the figures mean little)")
     parser.add_argument("overrides", nargs="*", help="configuration overrides, e.g. "
                         "tool.leak_area_m2=0")
     args = parser.parse_args()
@@ -488,7 +488,8 @@ def main() -> None:
     duration, measure_s = (0.1, 0.05) if args.smoke else (1.0, 0.5)
     repeats = 1 if args.smoke else args.repeats
     rounds = 1 if args.smoke else args.rounds
-    extra = [*args.overrides, *([f"sim.rtol={args.rtol:g}"] if args.rtol else [])]
+    extra = [*args.overrides, *([f"sim.rtol={args.rtol:g}"] if args.rtol else []),
+             *(["sim.sample_rate_hz=20000"] if args.smoke else [])]
     span = [*window(duration, measure_s), *extra]
     print(f"hammerstudy solver benchmark: default configuration{' + ' if extra else ''}"
           f"{' '.join(extra)}, {' '.join(window(duration, measure_s))}"

@@ -2,7 +2,7 @@
 
     python benchmarks/bench_study.py            # 11 264 runs (N = 1024, 9 factors)
     python benchmarks/bench_study.py --n 128    # 1 408 runs, a quick look
-    python benchmarks/bench_study.py --smoke    # seconds: a 22-run study on 1 worker
+    python benchmarks/bench_study.py --smoke    # seconds: an 8-run study on 1 worker
 
 Measured in one process, on the study file ``studies/design_sensitivity.yaml`` with
 the default configuration (2 s simulated per run, last 0.5 s measured):
@@ -37,11 +37,11 @@ OUT = Path("outputs/bench_study")
 TARGET_S = 150.0  # a 10 000-run Sobol study on the 2 cores
 
 
-def timed_study(n: int, jobs: int, name: str, extra: list[str],
-                out: Path = OUT) -> tuple[float, int, int]:
+def timed_study(n: int, jobs: int, name: str, extra: list[str], out: Path = OUT,
+                design: str = "design_sensitivity") -> tuple[float, int, int]:
     overrides = [
         "study=sobol",
-        "study.design=design_sensitivity",
+        f"study.design={design}",
         f"study.n={n}",
         f"study.n_jobs={jobs}",
         f"study.name={name}",
@@ -59,21 +59,21 @@ def timed_study(n: int, jobs: int, name: str, extra: list[str],
 
 
 def smoke(extra: list[str]) -> None:
-    """One 22-run study (N = 2) on 1 worker in a temporary store, without its report
-    (its plots take longer than the runs), printed as a table: that the script's path
-    through the study runs, in seconds."""
+    """One 8-run study (N = 2 of the 2 factors of speed_orifice_grid) on 1 worker in a
+    temporary store, without its report (its plots take longer than the runs), printed
+    as a table: that the script's path through the study runs, in seconds."""
     from hammerstudy.app import studies
 
     with tempfile.TemporaryDirectory(prefix="bench-study-") as tmp:
         write_report, studies.write_design_report = studies.write_design_report, _no_report
         try:
             wall, rows, failed = timed_study(2, 1, "smoke", ["study.progress=false", *extra],
-                                             Path(tmp))
+                                             Path(tmp), design="speed_orifice_grid")
         finally:
             studies.write_design_report = write_report
     _common.table(["study", "runs", "failed", "workers", "wall s", "runs/s"],
-                  [["sobol N=2 (--smoke, no report)", str(rows), str(failed), "1",
-                    f"{wall:.1f}", f"{rows / wall:.1f}"]])
+                  [["sobol N=2 of speed_orifice_grid (--smoke, no report)", str(rows),
+                    str(failed), "1", f"{wall:.1f}", f"{rows / wall:.1f}"]])
 
 
 def _no_report(run) -> None:
@@ -86,7 +86,7 @@ def main() -> None:
     parser.add_argument("--jobs", type=int, default=2)
     parser.add_argument("--subset", type=int, default=32, help="base samples for calibration")
     parser.add_argument("--smoke", action="store_true",
-                        help="one 22-run study on 1 worker in a temporary store: seconds, "
+                        help="one 8-run study on 1 worker in a temporary store: seconds, "
                              "to check that the script runs (the figures mean little)")
     parser.add_argument(
         "extra", nargs="*", help="further overrides, e.g. 'sim.starts=[continuation]'"

@@ -55,10 +55,12 @@ __all__ = [
     "Record",
     "STATUS_MESSAGES",
     "N_TOOL_STATES",
+    "choked_mass_flux",
     "crank_sincos",
     "nozzle_mass_flux",
     "orifice_open_fraction",
     "rhs",
+    "subsonic_mass_flux",
     "switches",
     "integrate_dopri5",
     "integrate_rk4",
@@ -353,6 +355,26 @@ def nozzle_mass_flux(p_up, rho_up, ratio_pow_kappa, ratio_pow_inv_gamma, speed_f
     return rho_up * ratio_pow_inv_gamma * speed
 
 
+@nb.njit(cache=True, inline="always")
+def subsonic_mass_flux(p_up, rho_up, ratio, p):
+    """:func:`nozzle_mass_flux` at the pressure ratio ``ratio`` [-], the throat
+    subsonic whatever the ratio (the thesis's orifice law); ``p`` the packed parameters.
+    ``r^kappa = r / r^(1/gamma)``: one power, not two."""
+    ratio_pow_inv_gamma = ratio ** p[P.INV_GAMMA]
+    return nozzle_mass_flux(p_up, rho_up, ratio / ratio_pow_inv_gamma, ratio_pow_inv_gamma,
+                            p[P.FLOW_SPEED_FACTOR])
+
+
+@nb.njit(cache=True, inline="always")
+def choked_mass_flux(p_up, rho_up, ratio, p):
+    """:func:`nozzle_mass_flux` with the throat sonic below :attr:`P.CRITICAL_RATIO`
+    (the ratio held there, its powers the packed constants), subsonic above it."""
+    if ratio < p[P.CRITICAL_RATIO]:
+        return nozzle_mass_flux(p_up, rho_up, p[P.CRITICAL_RATIO_POW_KAPPA],
+                                p[P.CRITICAL_RATIO_POW_INV_GAMMA], p[P.FLOW_SPEED_FACTOR])
+    return subsonic_mass_flux(p_up, rho_up, ratio, p)
+
+
 #: fdlibm's minimax coefficients of sin and cos on [-pi/4, pi/4] (k_sin.c, k_cos.c;
 #: Sun Microsystems 1993, freely distributable) and its Cody-Waite split of pi/2.
 _SIN = (-1.66666666666666324348e-01, 8.33333333332248946124e-03, -1.98412698298579493134e-04,
@@ -487,19 +509,14 @@ def rhs(t, y, p, hand, mode, dydt, aux, work):
         # Below the critical ratio a choked throat is sonic: its flux is that at the
         # critical ratio, whose powers are constants. Above it choked and subsonic flow
         # are one law, so the orifice and the leak share one pair of powers.
-        speed_factor = p[P.FLOW_SPEED_FACTOR]
         sonic = ratio < p[P.CRITICAL_RATIO]
         choked_orifice = p[P.CHOKED] > 0.5
         subsonic_flux = 0.0
         if not sonic or (area_orifice > 0.0 and not choked_orifice):
-            # r^kappa = r / r^(1/gamma): one power, not two
-            ratio_pow_inv_gamma = ratio ** p[P.INV_GAMMA]
-            subsonic_flux = nozzle_mass_flux(p_up, rho_up, ratio / ratio_pow_inv_gamma,
-                                             ratio_pow_inv_gamma, speed_factor)
+            subsonic_flux = subsonic_mass_flux(p_up, rho_up, ratio, p)
         choked_flux = subsonic_flux
         if sonic and (leak_area > 0.0 or (area_orifice > 0.0 and choked_orifice)):
-            choked_flux = nozzle_mass_flux(p_up, rho_up, p[P.CRITICAL_RATIO_POW_KAPPA],
-                                           p[P.CRITICAL_RATIO_POW_INV_GAMMA], speed_factor)
+            choked_flux = choked_mass_flux(p_up, rho_up, ratio, p)
         mdot = 0.0
         if area_orifice > 0.0:
             mdot += area_orifice * (choked_flux if choked_orifice else subsonic_flux)
@@ -1268,11 +1285,11 @@ def leak_drift_rates(pressure_pa, density_kg_m3, chamber_length_m, p, rates):
         volume_per_area = chamber_length_m[i]
         mass_per_area = density * volume_per_area
         if pressure >= p_a:
-            mdot = nozzle_mass_flux(pressure, density, p_a / pressure, gamma, True)
+            mdot = choked_mass_flux(pressure, density, p_a / pressure, p)
             rates[0, i] = -mdot / (mass_per_area * a_uc)
             rates[1, i] = 0.0
         else:
-            mdot = -nozzle_mass_flux(p_a, rho_a, pressure / p_a, gamma, True)
+            mdot = -choked_mass_flux(p_a, rho_a, pressure / p_a, p)
             rates[0, i] = -mdot / (mass_per_area * a_uc)
             rates[1, i] = gamma * mdot / (a_uc * volume_per_area) * (
                 1.0 / density - p_a / (rho_a * pressure))
