@@ -18,9 +18,10 @@ the plot stays readable. ``others="lines"`` or ``"band"`` forces one mode. Rows 
 NaN/inf, are skipped and counted in the report.
 
 The report opens with a "how to read this report" paragraph and has a regimes section
-(share of each regime and orbit) and an exposure section: the share of runs below the
-EU action value, above it and above the limit value per variant, and one verdict line
-(:func:`~hammerstudy.metrics.exposure.exposure_verdict`) per level and variant.
+(share of each regime and orbit) and an exposure section
+(:mod:`hammerstudy.report.exposure`): the share of working runs below the EU action
+value, above it and above the limit value per variant and reading, and one verdict line
+per level and variant.
 ``grid_summary.csv`` holds ``metric, factor, level, variant, n, mean, min, max`` over
 every plotted run of the level, and ``n_working, mean_working`` over its working runs
 (what the lines and the tables show; NaN without one) and ``n_weak``.
@@ -44,8 +45,6 @@ from .common import (
     display_label,
     display_scale,
     display_unit,
-    exposure_lines,
-    exposure_rows,
     fmt_g,
     fmt_value,
     md,
@@ -64,6 +63,7 @@ from .common import (
     variant_groups,
     variant_label,
 )
+from .exposure import exposure_lines, exposure_rows, line_with_lab
 from .regime_map import regime_map_figure
 
 __all__ = ["write_grid_report", "grid_figure", "weak_regime_mask", "MAX_VERDICT_LINES"]
@@ -279,8 +279,9 @@ def _reading_guide() -> list[str]:
         "a working run leaves a gap in its line. Pressures are plotted in kPa and lengths "
         "in mm (the tables keep the stored SI values). Failed runs have no metrics; they "
         "are counted in the header and left out. The tables give the plotted values; "
-        "the exposure section compares the daily exposure A(8) with the EU action and limit "
-        "values, one verdict line per level and variant.",
+        "the exposure section compares the daily exposure A(8) of the working runs with "
+        "the EU action and limit values (the model and the laboratory-scaled a_hw, at the "
+        "axis factor and at the ends of its range), one verdict line per level and variant.",
         "",
         regime_guide(),
     ]
@@ -290,7 +291,9 @@ def _verdict_lines(
     data: pd.DataFrame, factors: Sequence[str], vcols: Sequence[str]
 ) -> list[str]:
     """One exposure verdict line per level combination and variant (or per level of the
-    first factor and variant, the worst run over the others, when there are too many)."""
+    first factor and variant, the worst run over the others, when there are too many):
+    the median (or worst) working run's, with its laboratory-scaled reading; a
+    combination without a working run has no verdict (the tool is not chipping)."""
     ex = exposure_rows(data)
     if ex is None or ex.empty:
         return []
@@ -301,21 +304,24 @@ def _verdict_lines(
     if worst:
         keys = [factors[0], *vcols]
     lines = ["", "Verdict per level and variant" + (
-        f" (worst run over the other factors; {n_groups} combinations are too many to list):"
-        if worst else ":"), ""]
+        f" (worst working run over the other factors; {n_groups} combinations are too "
+        "many to list):" if worst else ":"), ""]
     grouped = rows.groupby(keys, sort=True, dropna=False)
     for key, g in grouped:
         key = key if isinstance(key, tuple) else (key,)
-        e = ex.loc[g.index].sort_values("a8", kind="stable")
-        pick = e.iloc[-1] if worst else e.iloc[(len(e) - 1) // 2]
         where = _combo_text(keys[: len(keys) - len(vcols)], key[: len(keys) - len(vcols)])
         if vcols:
             where += " · " + _variant_names(vcols, tuple(key[len(keys) - len(vcols):]))
-        regime = data.loc[pick.name, "regime"] if "regime" in data.columns else None
+        e = ex.loc[g.index]
+        working = e[e["working"]].sort_values("a8", kind="stable")
+        if working.empty:
+            lines.append(f"- {where}: {e['line'].iloc[0]}")
+            continue
+        pick = working.iloc[-1] if worst else working.iloc[(len(working) - 1) // 2]
         note = ""
-        if isinstance(regime, str) and regime != "working":
-            note = f" ({regime_style(regime)[2]} regime)"
-        lines.append(f"- {where}: {pick['line']}{note}")
+        if len(working) < len(e):
+            note = f" ({len(e) - len(working)} of {len(e)} runs not chipping)"
+        lines.append(f"- {where}: {line_with_lab(pick)}{note}")
     return lines
 
 
