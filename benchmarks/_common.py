@@ -10,6 +10,7 @@ from __future__ import annotations
 import contextlib
 import os
 import platform
+import signal
 import subprocess
 import sys
 import tempfile
@@ -115,12 +116,20 @@ def baseline_worktree(revision: str):
     if revision == ".":
         yield ROOT
         return
-    with tempfile.TemporaryDirectory(prefix="hammerstudy-baseline-") as tmp:
-        path = Path(tmp) / "baseline"
-        subprocess.run(["git", "worktree", "add", "--detach", str(path), revision],
-                       cwd=ROOT, check=True, capture_output=True)
-        try:
-            yield path
-        finally:
-            subprocess.run(["git", "worktree", "remove", "--force", str(path)], cwd=ROOT,
-                           check=False, capture_output=True)
+
+    def stop(signum, frame):  # a SIGTERM unwinds too, so the worktree goes with it
+        raise SystemExit(128 + signum)
+
+    previous = signal.signal(signal.SIGTERM, stop)
+    try:
+        with tempfile.TemporaryDirectory(prefix="hammerstudy-baseline-") as tmp:
+            path = Path(tmp) / "baseline"
+            subprocess.run(["git", "worktree", "add", "--detach", str(path), revision],
+                           cwd=ROOT, check=True, capture_output=True)
+            try:
+                yield path
+            finally:
+                subprocess.run(["git", "worktree", "remove", "--force", str(path)],
+                               cwd=ROOT, check=False, capture_output=True)
+    finally:
+        signal.signal(signal.SIGTERM, previous)
