@@ -41,6 +41,7 @@ of the ratio estimator).
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -245,12 +246,18 @@ def _batching(n: int, n_batches: int | None) -> tuple[int, int]:
     return wanted, n // wanted
 
 
+@functools.lru_cache(maxsize=64)
+def _t_quantile(confidence: float, degrees_of_freedom: int) -> float:
+    """The two-sided Student-t quantile (a long run asks for the same few many times;
+    scipy's ppf costs 0.2 ms a call)."""
+    return float(scipy.stats.t.ppf(0.5 + 0.5 * confidence, degrees_of_freedom))
+
+
 def _half_width(batch_statistics: np.ndarray, confidence: float) -> float:
     """Student-t half width ``t_{b-1} · s / sqrt(b)`` of ``b`` batch statistics."""
     b = batch_statistics.size
     spread = float(np.std(batch_statistics, ddof=1))
-    quantile = float(scipy.stats.t.ppf(0.5 + 0.5 * confidence, b - 1))
-    return quantile * spread / math.sqrt(b)
+    return _t_quantile(confidence, b - 1) * spread / math.sqrt(b)
 
 
 def batch_means(

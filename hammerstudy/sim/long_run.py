@@ -5,8 +5,8 @@ settling when ``sim.max_settle_s`` ran out), a window of fixed length would give
 number that moves with the window and the solver tolerance. :func:`measure_long_run`
 instead (``docs/model.md#measuring-a-motion``):
 
-1. integrates one revolution at a time, reducing each to its values
-   (:func:`hammerstudy.sim.revolutions.revolution_values`), the W_h filter running
+1. integrates in stretches of revolutions, reducing each revolution to its values
+   (:func:`hammerstudy.sim.revolutions.revolution_table`), the W_h filter running
    across the revolutions;
 2. **stationarity first**: every :data:`CHECK_REVOLUTIONS` revolutions, MSER
    truncation (:func:`hammerstudy.metrics.stationarity.mser_truncation`) of the
@@ -42,8 +42,7 @@ from .revolutions import (
     STOPPING_METRICS,
     MeasureContext,
     handle_acceleration,
-    revolution_values,
-    split_revolutions,
+    revolution_table,
     summarise,
 )
 from .settings import DETECTION_WINDOW, SimulationSettings
@@ -114,12 +113,32 @@ def perturbation_of(settings: SimulationSettings) -> float:
     return float(min(max(PERTURBATION_PER_RTOL * settings.rtol, low), high))
 
 
-def _truncation(revolutions: list[dict[str, float]], warm_up: int) -> tuple[int, bool]:
+class _Columns:
+    """Per-revolution values as growing columns (a key an array, a revolution an
+    element), sliced like a list of revolutions."""
+
+    def __init__(self) -> None:
+        self.columns: dict[str, np.ndarray] = {}
+
+    def extend(self, table: dict[str, np.ndarray]) -> None:
+        if not self.columns:
+            self.columns = {k: np.asarray(v, dtype=float) for k, v in table.items()}
+        else:
+            self.columns = {k: np.concatenate([v, table[k]]) for k, v in self.columns.items()}
+
+    def __len__(self) -> int:
+        return next(iter(self.columns.values())).size if self.columns else 0
+
+    def __getitem__(self, span: slice) -> dict[str, np.ndarray]:
+        return {k: v[span] for k, v in self.columns.items()}
+
+
+def _truncation(revolutions: _Columns, warm_up: int) -> tuple[int, bool]:
     """Where the stationary part of the per-revolution series begins, and whether it
     has been reached (every tested series stationary after its MSER truncation)."""
     drop, stationary = warm_up, True
     for key in STATIONARITY_KEYS:
-        series = np.array([r[key] for r in revolutions[warm_up:]])
+        series = revolutions.columns[key][warm_up:]
         if np.ptp(series) == 0.0:  # a constant (one blow every revolution): no transient
             continue
         drop = max(drop, warm_up + mser_truncation(series, MSER_BATCH))
@@ -147,7 +166,7 @@ def measure_long_run(integrator: Integrator, state: np.ndarray,
     weighting = WeightingFilter(context.sample_rate_hz)
     warm_up = int(math.ceil(FILTER_WARM_UP_S / T - 1e-9))
     measure_revs = max(int(math.ceil(settings.max_measure_s / T - 1e-9)), 1)
-    revolutions: list[dict[str, float]] = []
+    revolutions = _Columns()
     sections = [np.array(state, dtype=float)]
     previous_onset = -math.inf
     while True:
@@ -155,12 +174,11 @@ def measure_long_run(integrator: Integrator, state: np.ndarray,
         tail = integrator.sampled(sections[-1], CHECK_REVOLUTIONS, "measurement")
         weighted = weighting.apply(
             handle_acceleration(tail, context.hand)[: CHECK_REVOLUTIONS * per_rev])
-        for i, piece in enumerate(split_revolutions(tail, CHECK_REVOLUTIONS, per_rev)):
-            revolution = revolution_values(piece, weighted[i * per_rev:(i + 1) * per_rev],
-                                           context, previous_onset)
-            previous_onset = revolution.last_onset_s
-            revolutions.append(revolution.values)
-            sections.append(np.ascontiguousarray(piece.states[:, per_rev]))
+        table, previous_onset = revolution_table(tail, CHECK_REVOLUTIONS, weighted, context,
+                                                 previous_onset)
+        revolutions.extend(table)
+        sections.extend(np.ascontiguousarray(tail.states[:, (i + 1) * per_rev])
+                        for i in range(CHECK_REVOLUTIONS))
         n = len(revolutions)
         if look_for_period:
             found = _period(integrator, np.array(sections), settings)

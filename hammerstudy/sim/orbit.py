@@ -42,8 +42,7 @@ from .long_run import LongRun, measure_long_run
 from .revolutions import (
     MeasureContext,
     handle_acceleration,
-    revolution_values,
-    split_revolutions,
+    revolution_table,
 )
 from .settings import DETECTION_WINDOW, SimulationSettings
 from .shooting import (
@@ -120,8 +119,8 @@ class SteadyState:
     ``sections`` the orbit's ``period_revs`` sections (or the window's first);
     ``floquet_multipliers`` the dominant multipliers of the k-revolution map (largest
     modulus first; empty where none could be estimated); ``revolutions`` the
-    per-revolution values of the measured period
-    (:func:`hammerstudy.sim.revolutions.revolution_values`), or ``long_run`` the
+    per-revolution values of the measured period, a column a value
+    (:func:`hammerstudy.sim.revolutions.revolution_table`), or ``long_run`` the
     measurement of a motion without a stable period.
     """
 
@@ -140,7 +139,7 @@ class SteadyState:
     shots: list[Shot] = field(default_factory=list)
     #: revolutions of a non-periodic transient before the orbit was reached
     nonperiodic_transient_revs: int = 0
-    revolutions: list[dict] = field(default_factory=list)
+    revolutions: dict[str, np.ndarray] = field(default_factory=dict)
     long_run: LongRun | None = None
     #: the size of the multipliers' error (:class:`hammerstudy.sim.shooting.DmdEstimate`)
     multiplier_error: float = math.nan
@@ -280,8 +279,7 @@ def _try_orbit(integrator: Integrator, sections: np.ndarray, k: int,
     measured = measure_orbit(integrator, state, k, multipliers, settings, start, search,
                              multiplier_error=error)
     if measured.orbit == "periodic" and integrator.tool.leak_area_m2 > 0.0 and \
-            measured.revolutions and \
-            all(r["orifice_max"] <= 0.0 for r in measured.revolutions):
+            measured.revolutions and bool(np.all(measured.revolutions["orifice_max"] <= 0.0)):
         measured = _refine_sealed(integrator, measured, k, settings, start, search)
     if stable is None and measured.orbit != "neutral":  # near +1, but not a sealed family
         return k, multipliers, residual, error
@@ -379,7 +377,8 @@ def stable_but_neutral(multipliers: np.ndarray, neutral: int) -> bool:
 
 
 def measured_revolutions(integrator: Integrator, state: np.ndarray, k: int,
-                         stage: str = "measurement") -> tuple[Record, list[dict]]:
+                         stage: str = "measurement"
+                         ) -> tuple[Record, dict[str, np.ndarray]]:
     """``k`` revolutions from ``state`` in one integration: the span's record and each
     revolution's values, the W_h weighting taken over the span as one period of a
     periodic signal (exact for an orbit) and the first revolution's blows clustered
@@ -391,19 +390,9 @@ def measured_revolutions(integrator: Integrator, state: np.ndarray, k: int,
     context = measure_context(integrator)
     handle = handle_acceleration(record, integrator.hand)[: k * per_rev]
     weighted = apply_wh_fft(handle, context.sample_rate_hz)
-    pieces = split_revolutions(record, k, per_rev)
-    values: list[dict] = []
-    previous = -math.inf
-    for closing in (False, True):  # the second pass starts from the period's last blow
-        values, onset = [], previous
-        for i, piece in enumerate(pieces):
-            revolution = revolution_values(piece, weighted[i * per_rev:(i + 1) * per_rev],
-                                           context, onset)
-            values.append(revolution.values)
-            onset = revolution.last_onset_s
-        previous = onset
-        if closing or not math.isfinite(previous):
-            break
+    values, last = revolution_table(record, k, weighted, context, -math.inf)
+    if math.isfinite(last):  # again, from the period's last blow
+        values, _ = revolution_table(record, k, weighted, context, last)
     return record, values
 
 
@@ -424,7 +413,7 @@ def measure_orbit(integrator: Integrator, state: np.ndarray, k: int,
         sections = sections[: period + 1]
         residual = scaled_norm(sections[-1] - sections[0], weights)
     converged = residual <= RECHECK_SLACK * tol
-    sealed = bool(revolutions) and all(r["orifice_max"] <= 0.0 for r in revolutions)
+    sealed = bool(revolutions) and bool(np.all(revolutions["orifice_max"] <= 0.0))
     neutral = converged and sealed and integrator.tool.leak_area_m2 == 0.0
     orbit = ("neutral" if neutral else "periodic") if converged else "not_converged"
     note = "" if converged else f"the measured period did not close ({residual:.2g})"

@@ -42,6 +42,7 @@ __all__ = [
     "Revolution",
     "MeasureContext",
     "revolution_values",
+    "revolution_table",
     "split_revolutions",
     "summarise",
     "regime_of_shares",
@@ -189,6 +190,91 @@ def revolution_values(record: Record, weighted_handle_m_s2: np.ndarray,
     return Revolution(v, last)
 
 
+def revolution_table(record: Record, count: int, weighted_handle_m_s2: np.ndarray,
+                     context: MeasureContext, previous_onset_s: float
+                     ) -> tuple[dict[str, np.ndarray], float]:
+    """The values of :func:`revolution_values` for each of the ``count`` revolutions of a
+    record sampled from its counting start (one ``peaks`` row each), as columns (one
+    array a key, a revolution an element), computed for all revolutions at once with
+    the same arithmetic as :func:`split_revolutions` followed by
+    :func:`revolution_values` revolution by revolution; and the last onset's time
+    relative to the span's end (the next span's ``previous_onset_s``).
+
+    ``weighted_handle_m_s2``: the W_h-weighted handle acceleration at the ``count x
+    per_rev`` samples of the span."""
+    n = context.per_rev
+    hand = context.hand
+    offset = int(round((record.count_from_s - record.first_sample_s) / record.sample_step_s))
+    span = slice(offset, offset + count * n)
+
+    def rows(channel: np.ndarray) -> np.ndarray:  # (count, per_rev), without closing samples
+        return channel[span].reshape(count, n)
+
+    def mean_square(channel: np.ndarray) -> np.ndarray:
+        block = rows(channel)
+        return np.mean(np.square(block), axis=1)
+
+    derivatives = record.derivatives
+    peaks = record.peaks[:count]
+    pressure = rows(record.states[S.PRESSURE])
+    v: dict[str, np.ndarray] = {
+        "handle_hw_ms": np.mean(np.square(
+            weighted_handle_m_s2[: count * n].reshape(count, n)), axis=1),
+        "handle_ms": mean_square(handle_acceleration(record, hand)),
+        "bit_ms": mean_square(derivatives[S.V_BIT]),
+        "p_max": pressure.max(axis=1),
+        "p_min": pressure.min(axis=1),
+        "cut_max": peaks[:, Peak.CUTTING_MAX].copy(),
+        "bit_down": np.maximum(0.0, peaks[:, Peak.BIT_ACC_MAX]),
+        "bit_up": np.maximum(0.0, -peaks[:, Peak.BIT_ACC_MIN]),
+        "orifice_max": rows(record.aux[A.ORIFICE_OPEN]).max(axis=1),
+    }
+    T = n * record.sample_step_s  # the revolution as split_revolutions cuts it
+    n_onsets = min(int(record.counters[Counter.STRIKER_BOLT_ONSETS]), record.onset_times.size)
+    times = record.onset_times[:n_onsets] - record.count_from_s
+    which = np.minimum((times / T).astype(int), count - 1) if n_onsets else \
+        np.zeros(0, dtype=int)
+    v["contacts"] = np.bincount(which, minlength=count).astype(float)
+    v["bolt_body"] = np.full(count, record.counters[Counter.BOLT_BODY_ONSETS] / count)
+    if HANDLE_SEGMENT in hand.segment_index:  # sampled: the kernel tracks the body only
+        handle = rows(handle_acceleration(record, hand))
+        v["handle_down"] = np.maximum(0.0, handle.max(axis=1))
+        v["handle_up"] = np.maximum(0.0, -handle.min(axis=1))
+    else:
+        v["handle_down"] = np.maximum(0.0, peaks[:, Peak.BODY_ACC_MAX])
+        v["handle_up"] = np.maximum(0.0, -peaks[:, Peak.BODY_ACC_MIN])
+    for segment in SEGMENT_METRICS:
+        if segment in hand.segment_index:
+            v[f"{segment}_ms"] = mean_square(_hand_acceleration(derivatives, hand, segment))
+    mass = rows(record.states[S.DENSITY]) * context.chamber_area_m2 * \
+        rows(record.aux[A.CHAMBER_LENGTH])
+    v["air_mass_mg"] = mass.mean(axis=1) * 1e6
+    # blows: the clustering of revolution_values, onset by onset, in each revolution's
+    # own time (onset - i T) so that every difference is the one it computes
+    gap = BLOW_CLUSTER_REVOLUTIONS * context.revolution_s
+    blows = np.zeros(count)
+    energy = np.zeros(count)
+    local = times - which * T if n_onsets else times
+    speeds = record.onset_velocities[:n_onsets]
+    first = np.searchsorted(which, np.arange(count + 1)) if n_onsets else \
+        np.zeros(count + 1, dtype=int)
+    previous = previous_onset_s
+    for i in range(count):
+        lo, hi = int(first[i]), int(first[i + 1])
+        if hi > lo:
+            mine = local[lo:hi]
+            before = np.concatenate([[previous], mine[:-1]])
+            starts = mine - before > gap
+            blows[i] = float(starts.sum())
+            energy[i] = float(np.sum(0.5 * context.striker_mass_kg * speeds[lo:hi][starts]**2))
+            previous = float(mine[-1] - context.revolution_s)
+        else:
+            previous = previous - context.revolution_s
+    v["blows"] = blows
+    v["energy_j"] = energy
+    return v, previous
+
+
 def split_revolutions(record: Record, count: int, per_rev: int) -> list[Record]:
     """The ``count`` revolutions of a record sampled from its counting start (one row of
     ``peaks`` per revolution), each as a one-revolution record of its own: samples
@@ -214,7 +300,10 @@ def split_revolutions(record: Record, count: int, per_rev: int) -> list[Record]:
     return out
 
 
-def _stack(revolutions: Sequence[Mapping[str, float]]) -> dict[str, np.ndarray]:
+def _stack(revolutions: Sequence[Mapping[str, float]] | Mapping[str, np.ndarray]
+           ) -> dict[str, np.ndarray]:
+    if isinstance(revolutions, Mapping):  # already columns (revolution_table's)
+        return {k: np.asarray(v, dtype=float) for k, v in revolutions.items()}
     keys = revolutions[0].keys()
     return {k: np.array([r[k] for r in revolutions], dtype=float) for k in keys}
 
@@ -225,10 +314,11 @@ def _exact(values: np.ndarray):
     return MeanEstimate(float(np.mean(values)), 0.0, 1, values.size)
 
 
-def summarise(revolutions: Sequence[Mapping[str, float]], context: MeasureContext, *,
-              periodic: bool) -> dict[str, float]:
-    """The metrics of a sequence of revolutions (module docstring): exact means with
-    ``_ci95`` = 0 over the revolutions of one period (``periodic``), long-run means
+def summarise(revolutions: Sequence[Mapping[str, float]] | Mapping[str, np.ndarray],
+              context: MeasureContext, *, periodic: bool) -> dict[str, float]:
+    """The metrics of a sequence of revolutions (module docstring; a sequence of
+    :func:`revolution_values` or the columns of :func:`revolution_table`): exact means
+    with ``_ci95`` = 0 over the revolutions of one period (``periodic``), long-run means
     with batch-means half-widths otherwise."""
     values = _stack(revolutions)
     T = context.revolution_s

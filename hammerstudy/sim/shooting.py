@@ -65,11 +65,11 @@ def detect_period(
     if n < window + max_period:
         raise ValueError(f"detect_period needs {window + max_period} sections, got {n}")
     distances = np.empty(max_period)
+    recent = sections[n - window:]
     for k in range(1, max_period + 1):
-        worst = 0.0
-        for j in range(n - window, n):
-            worst = max(worst, scaled_norm(sections[j] - sections[j - k], weights))
-        distances[k - 1] = worst
+        # every row's scaled norm at once (the same sums as scaled_norm's, row by row)
+        q = (recent - sections[n - window - k:n - k]) / weights
+        distances[k - 1] = float(np.sqrt(np.mean(q * q, axis=1)).max())
     smallest = float(distances.min())
     period = int(np.argmax(distances <= 3.0 * smallest)) + 1
     return period, distances
