@@ -185,7 +185,7 @@ def _measure(integrator, k, monkeypatch):
     if hasattr(orbit, "measured_revolutions"):
         def measured(integrator_, state, revolutions, stage="measurement"):
             record = integrator_.sampled(state, revolutions, stage)
-            return record, [{"orifice_max": 1.0} for _ in range(revolutions)]
+            return record, {"orifice_max": np.ones(revolutions)}  # columns, as the module's
 
         monkeypatch.setattr(orbit, "measured_revolutions", measured)
     settings = SimpleNamespace(orbit_tolerance=TOL)

@@ -33,7 +33,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..kernel.hammer import Record
+from ..kernel.hammer import Counter, Record
 from ..metrics.stationarity import is_stationary, mser_truncation
 from ..metrics.weighting import FILTER_WARM_UP_S, WeightingFilter
 from .integrate import Integrator
@@ -48,11 +48,15 @@ from .revolutions import (
 from .settings import DETECTION_WINDOW, SimulationSettings
 from .shooting import detect_period
 
-__all__ = ["LongRun", "measure_long_run", "perturbation_of",
+__all__ = ["LongRun", "measure_long_run", "perturbation_of", "lyapunov_decided",
            "CHECK_REVOLUTIONS", "MIN_MEASURED_REVOLUTIONS"]
 
-#: Stationarity, the stopping rule and a period are checked every this many revolutions.
-CHECK_REVOLUTIONS = 16
+#: Stationarity, the stopping rule and a period are checked every this many revolutions
+#: (from the first revolution at which a mean can be taken: the W_h warm-up and
+#: MIN_MEASURED_REVOLUTIONS), each stretch one integration.
+CHECK_REVOLUTIONS = 8
+#: The run's series: its last this many revolutions (two stretches).
+TAIL_REVOLUTIONS = 16
 #: MSER batch size [revolutions]: MSER-2, so that a stationary series is recognised
 #: after 40 revolutions (MSER-5 would need 100).
 MSER_BATCH = 2
@@ -73,6 +77,12 @@ PERTURBATION_PER_RTOL = 300.0
 PERTURBATION_BOUNDS = (1e-3, 1e-2)
 #: An exponent counts as non-zero beyond its half-width plus this, per revolution.
 LYAPUNOV_TOLERANCE_PER_REV = 0.01
+#: The estimate stops early (from LYAPUNOV_DISCARD + 21 intervals on, every 4) once its
+#: exponent lies this many half-widths from each of its decision boundaries: a label
+#: within one is borderline (hammerstudy.sim.evidence.LYAPUNOV_MARGIN), and the rest of
+#: the intervals would move the mean by about a quarter of a half-width, so a label
+#: decided this clearly keeps its meaning.
+LYAPUNOV_DECIDED_HALF_WIDTHS = 2.0
 #: Sections whose repeat distance is within this many orbit tolerances have a period.
 PERIOD_FOUND_FACTOR = 3.0
 
@@ -80,7 +90,7 @@ PERIOD_FOUND_FACTOR = 3.0
 @dataclass
 class LongRun:
     """A measured non-periodic motion: its metrics (with ``_ci95`` half-widths), its last
-    :data:`CHECK_REVOLUTIONS` revolutions as one record (the run's series), and how it
+    :data:`TAIL_REVOLUTIONS` revolutions as one record (the run's series), and how it
     was measured."""
 
     metrics: dict[str, float]
@@ -169,22 +179,34 @@ def measure_long_run(integrator: Integrator, state: np.ndarray,
     revolutions = _Columns()
     sections = [np.array(state, dtype=float)]
     previous_onset = -math.inf
+    # the checks fall on the first revolution at which a mean can be taken (the warm-up
+    # and the fewest measured revolutions), then every CHECK_REVOLUTIONS: a first,
+    # shorter stretch puts them there, so that no revolution is integrated past the
+    # point where the stopping rule could have stopped
+    first_check = warm_up + min(MIN_MEASURED_REVOLUTIONS, measure_revs)
+    stretch = first_check % CHECK_REVOLUTIONS or CHECK_REVOLUTIONS
+    recent: list[Record] = []
     while True:
         # one integration per check: a restart every revolution would add its own noise
-        tail = integrator.sampled(sections[-1], CHECK_REVOLUTIONS, "measurement")
+        piece = integrator.sampled(sections[-1], stretch, "measurement")
         weighted = weighting.apply(
-            handle_acceleration(tail, context.hand)[: CHECK_REVOLUTIONS * per_rev])
-        table, previous_onset = revolution_table(tail, CHECK_REVOLUTIONS, weighted, context,
+            handle_acceleration(piece, context.hand)[: stretch * per_rev])
+        table, previous_onset = revolution_table(piece, stretch, weighted, context,
                                                  previous_onset)
+        recent = [*recent, piece][-2:]
+        tail = _tail(recent, per_rev)
         revolutions.extend(table)
-        sections.extend(np.ascontiguousarray(tail.states[:, (i + 1) * per_rev])
-                        for i in range(CHECK_REVOLUTIONS))
+        sections.extend(np.ascontiguousarray(piece.states[:, (i + 1) * per_rev])
+                        for i in range(stretch))
+        stretch = CHECK_REVOLUTIONS
         n = len(revolutions)
         if look_for_period:
             found = _period(integrator, np.array(sections), settings)
             if found is not None:
                 return _result(revolutions, sections, tail, context, settings, integrator,
                                warm_up, n, False, "a period", period_found=found)
+        if n < first_check and n < settle_revs + measure_revs:
+            continue  # no mean can be taken yet
         drop, stationary = _truncation(revolutions, warm_up)
         kept = n - drop
         out_of_time = n >= settle_revs + measure_revs or (stationary
@@ -199,6 +221,39 @@ def measure_long_run(integrator: Integrator, state: np.ndarray,
             return _result(revolutions, sections, tail, context, settings, integrator,
                            drop, n, stationary,
                            "sim.max_measure_s" if stationary else "sim.max_settle_s")
+
+
+def _tail(pieces: list[Record], per_rev: int) -> Record:
+    """The last :data:`TAIL_REVOLUTIONS` (or fewer) revolutions of consecutive sampled
+    pieces as one record, the run's series: the last piece, joined to the one before
+    where it is shorter."""
+    last = pieces[-1]
+    if len(pieces) < 2 or last.peaks.shape[0] >= TAIL_REVOLUTIONS:
+        return last
+    return join_records(pieces[-2], last)
+
+
+def join_records(first: Record, second: Record) -> Record:
+    """Two sampled records of whole revolutions, the second integrated on from the
+    first's last sample (both counted from their start), as one: the samples (the
+    first's closing sample is the second's first), the onsets (the second's shifted by
+    the first's span), the per-revolution extremes and the counters (summed)."""
+    span_s = (first.states.shape[1] - 1) * first.sample_step_s
+    counts = [min(int(r.counters[Counter.STRIKER_BOLT_ONSETS]), r.onset_times.size)
+              for r in (first, second)]
+
+    def samples(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        return np.concatenate([a[:, :-1], b], axis=1)
+
+    return Record(
+        first.first_sample_s, first.sample_step_s,
+        samples(first.states, second.states), samples(first.derivatives, second.derivatives),
+        samples(first.aux, second.aux), first.count_from_s,
+        np.concatenate([first.onset_times[:counts[0]],
+                        second.onset_times[:counts[1]] + span_s]),
+        np.concatenate([first.onset_velocities[:counts[0]],
+                        second.onset_velocities[:counts[1]]]),
+        np.concatenate([first.peaks, second.peaks]), first.counters + second.counters)
 
 
 def _period(integrator: Integrator, sections: np.ndarray, settings: SimulationSettings):
@@ -243,7 +298,21 @@ def _lyapunov(integrator: Integrator, reference: list[np.ndarray],
     def advance(x: np.ndarray, k: int) -> np.ndarray:  # noqa: ARG001 - autonomous map
         return integrator.advance(x, 1, "lyapunov")
 
+    threshold_1_s = LYAPUNOV_TOLERANCE_PER_REV / integrator.revolution_s
     return largest_lyapunov_exponent(
         advance, reference[0], interval_s=integrator.revolution_s, n_intervals=intervals,
         perturbation=perturbation_of(settings), scale=integrator.weights(reference[0]),
-        discard=LYAPUNOV_DISCARD)
+        discard=LYAPUNOV_DISCARD,
+        decided=lambda estimate: lyapunov_decided(estimate, threshold_1_s))
+
+
+def lyapunov_decided(estimate: LyapunovEstimate, threshold_1_s: float) -> bool:
+    """Whether the estimate so far decides its label clearly: the exponent at least
+    :data:`LYAPUNOV_DECIDED_HALF_WIDTHS` half-widths from each boundary of
+    :func:`~hammerstudy.sim.lyapunov.classify` (``± (threshold + half-width)``), twice
+    as far as a borderline label lies (``hammerstudy.sim.evidence``)."""
+    exponent, half = estimate.exponent_1_s, estimate.half_width_1_s
+    if not (math.isfinite(exponent) and math.isfinite(half)):
+        return False
+    margin = LYAPUNOV_DECIDED_HALF_WIDTHS * half
+    return all(abs(exponent - sign * (threshold_1_s + half)) > margin for sign in (1, -1))

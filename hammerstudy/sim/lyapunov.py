@@ -136,15 +136,24 @@ def log_growths(
     numpy.ndarray
         ``n_intervals`` log growths [-] (nepers per interval).
     """
+    count = _require_integer(n_intervals, "n_intervals", 1)
+    growths = np.empty(count)
+    for k, growth in zip(range(count), _growths(advance, state, perturbation=perturbation,
+                                                scale=scale, direction=direction)):
+        growths[k] = growth
+    return growths
+
+
+def _growths(advance, state, *, perturbation, scale, direction):
+    """The log growths of :func:`log_growths`, one interval at a time (a generator)."""
     x = _require_state(state, "state")
     size = _require_positive(perturbation, "perturbation")
-    count = _require_integer(n_intervals, "n_intervals", 1)
     weights = np.ones(x.size) if scale is None else _require_state(scale, "scale", x.size)
     if not (weights > 0.0).all():
         raise ValueError("scale contains values <= 0: every component's scale must be > 0")
     y = x + size * _initial_direction(direction, weights)
-    growths = np.empty(count)
-    for k in range(count):
+    k = 0
+    while True:
         x = _require_state(advance(x, k), f"advance(state, {k}) of the reference")
         y = _require_state(advance(y, k), f"advance(state, {k}) of the perturbed state", x.size)
         distance = scaled_norm(y - x, weights)
@@ -153,9 +162,9 @@ def log_growths(
                 f"perturbation = {perturbation!r} collapsed to 0 over interval {k}: it is "
                 "below the resolution of the state; choose a larger perturbation"
             )
-        growths[k] = math.log(distance / size)
+        yield math.log(distance / size)
         y = x + (y - x) * (size / distance)
-    return growths
+        k += 1
 
 
 def largest_lyapunov_exponent(
@@ -168,6 +177,8 @@ def largest_lyapunov_exponent(
     scale=None,
     discard: int = 0,
     direction=None,
+    decided: Callable[[LyapunovEstimate], bool] | None = None,
+    check_every: int = 4,
 ) -> LyapunovEstimate:
     """The largest Lyapunov exponent by renormalised two-trajectory separation.
 
@@ -201,6 +212,13 @@ def largest_lyapunov_exponent(
         Leading intervals left out of the average, >= 0.
     direction : array_like, optional
         Initial direction of the separation (default a fixed pseudo-random one).
+    decided : callable, optional
+        ``decided(estimate) -> bool``: asked of the estimate so far once more than
+        ``discard + 20`` intervals are in, and then every ``check_every`` intervals; the
+        estimate stops at the first True (its interval then says what it decided), or
+        after ``n_intervals``.
+    check_every : int
+        Intervals between two questions to ``decided``, >= 1.
 
     Returns
     -------
@@ -215,10 +233,23 @@ def largest_lyapunov_exponent(
             f"n_intervals = {n_intervals!r} is too small: must exceed discard + "
             f"{MIN_KEPT_INTERVALS} = {dropped + MIN_KEPT_INTERVALS}"
         )
-    growths = log_growths(
-        advance, state, n_intervals=count, perturbation=perturbation, scale=scale,
-        direction=direction,
-    )[dropped:]
+    every = _require_integer(check_every, "check_every", 1)
+    first = dropped + MIN_KEPT_INTERVALS + 1
+    growths = np.empty(count)
+    done = 0
+    for done, growth in enumerate(_growths(advance, state, perturbation=perturbation,
+                                           scale=scale, direction=direction), 1):
+        growths[done - 1] = growth
+        if done == count:
+            break
+        if decided is not None and done >= first and (done - first) % every == 0 and \
+                decided(_estimate(growths[dropped:done], duration)):
+            break
+    return _estimate(growths[dropped:done], duration)
+
+
+def _estimate(growths: np.ndarray, duration: float) -> LyapunovEstimate:
+    """The exponent [1/s] and its 95 % half-width from the kept log growths."""
     estimate = batch_means(growths)
     return LyapunovEstimate(
         exponent_1_s=float(np.mean(growths)) / duration,

@@ -88,6 +88,10 @@ BALANCE_RADIUS = 0.02
 DRIFT_STEP = (0.02, 1e-3, 0.16)
 #: Maps the Anderson solve of a member on a new level set may spend.
 MEMBER_EVALUATIONS = 12
+#: A step from within this of a member it was taken from before, to within this of the
+#: same point, repeats the selection's path: the drift goes round in a loop [ln units]
+#: (ten times INVARIANT_TOLERANCE).
+CYCLE_DISTANCE = 1e-3
 
 
 def _section_chamber_length_m(state: np.ndarray, p: np.ndarray) -> float:
@@ -180,6 +184,10 @@ class SealedSelection:
     #: the member's Floquet multipliers (the branch's last probe that estimated them)
     multipliers: np.ndarray = field(default_factory=lambda: np.array([], dtype=complex))
     multiplier_error: float = math.nan
+    #: the drift went round in a loop (a step it had taken from the same member before):
+    #: the drift on each side of a boundary between branches points into the other, and
+    #: no member of either balances the leak
+    alternates: bool = False
 
     @property
     def note(self) -> str:
@@ -190,6 +198,12 @@ class SealedSelection:
                if self.period_revs else
                "its long-run net leak flows of mass and entropy vanish within their "
                "95 % half-widths")
+        if not self.balanced and self.alternates:
+            return (f"the leak balance was not reached: the drift went from the "
+                    f"{self.start_air_mass_mg:.2f} mg of air the start left to "
+                    f"{self.air_mass_mg:.2f} mg and then round in a loop ({self.probes} "
+                    f"probes): on each side of a boundary between branches it points into "
+                    f"the other, and no member of either balances the leak")
         if not self.balanced:
             return (f"the leak balance was not reached within {self.probes} probes (the "
                     f"drift went from the {self.start_air_mass_mg:.2f} mg of air the start "
@@ -232,18 +246,37 @@ class _Selector:
             end = with_chamber_invariants(end, invariants, self.p)
         return end, drift.mean(axis=1)
 
+    def _held_map(self, k: int, invariants: np.ndarray):
+        """The k-revolution map with the air held at ``invariants`` for a fixed-point
+        solve, and the drift of every state it was evaluated at (by the state's bytes):
+        the drift over a period of the solution is then the one its last map measured,
+        without integrating that period again (the same integration from the same
+        state)."""
+        drifts: dict[bytes, np.ndarray] = {}
+
+        def G(x: np.ndarray) -> np.ndarray:
+            end, drift = self._map(x, k, invariants)
+            drifts[np.ascontiguousarray(x).tobytes()] = drift
+            return end
+
+        return G, drifts
+
+    def _period_drift(self, x: np.ndarray, k: int, drifts: dict[bytes, np.ndarray]):
+        known = drifts.get(np.ascontiguousarray(x).tobytes())
+        return known if known is not None else self._map(x, k, None)[1]
+
     def member(self, invariants: np.ndarray, state: np.ndarray, k: int) -> _Probe | None:
         """The period-k member on the level set ``invariants`` near ``state`` (Anderson
         on the k-revolution map, the air held there), or None where it does not
         converge: a quick probe on a known branch, for the Jacobian."""
         start = with_chamber_invariants(state, invariants, self.p)
         weights = self.integrator.weights(start)
-        fixed = guarded_anderson(lambda x: self._map(x, k, invariants)[0], start, weights,
-                                 tol=self.tol, max_evaluations=MEMBER_EVALUATIONS,
-                                 depth=ANDERSON_DEPTH)
+        G, drifts = self._held_map(k, invariants)
+        fixed = guarded_anderson(G, start, weights, tol=self.tol,
+                                 max_evaluations=MEMBER_EVALUATIONS, depth=ANDERSON_DEPTH)
         if fixed is None or not fixed.converged:
             return None
-        _, drift = self._map(fixed.x, k, None)
+        drift = self._period_drift(fixed.x, k, drifts)
         return _Probe(fixed.x, chamber_invariants(fixed.x, self.p), drift, np.zeros(2), k,
                       True, np.array([], dtype=complex))
 
@@ -264,15 +297,16 @@ class _Selector:
             seed = [(sections[j], with_chamber_invariants(sections[j + k], held, self.p))
                     for j in range(max(sections.shape[0] - 1 - k * ANDERSON_DEPTH, 0),
                                    sections.shape[0] - k, k)]
-            fixed = guarded_anderson(lambda x: self._map(x, k, held)[0], last, weights,
-                                     tol=self.tol, max_evaluations=MEMBER_EVALUATIONS,
+            G, drifts = self._held_map(k, held)
+            fixed = guarded_anderson(G, last, weights, tol=self.tol,
+                                     max_evaluations=MEMBER_EVALUATIONS,
                                      depth=ANDERSON_DEPTH, seed=seed)
             if fixed is not None and fixed.converged:
                 rows = list(range(sections.shape[0] - 1, -1, -k))[:ANDERSON_DEPTH + 2][::-1]
                 estimate = dmd_estimate(sections[rows], weights,
                                         noise=max(fixed.residual, 1e-14))
                 if stable_but_neutral(estimate.multipliers, NEUTRAL_MODES):
-                    _, period_drift = self._map(fixed.x, k, None)
+                    period_drift = self._period_drift(fixed.x, k, drifts)
                     return _Probe(fixed.x, chamber_invariants(fixed.x, self.p),
                                   period_drift, np.zeros(2), k, True, estimate.multipliers,
                                   estimate.error)
@@ -315,8 +349,9 @@ def select_sealed_member(integrator: Integrator, steady: SteadyState,
                      True, steady.floquet_multipliers)
     start_mass_mg = math.exp(current.invariants[0]) * 1e6
     jacobian: np.ndarray | None = None
+    visited: list[tuple[np.ndarray, tuple[int, bool], np.ndarray]] = []
     drift_step = DRIFT_STEP[0]
-    balanced = False
+    balanced = alternates = False
     branch_multipliers = (current.multipliers, steady.multiplier_error)
     while selector.probes < MAX_PROBES:
         F = current.drift
@@ -351,8 +386,15 @@ def select_sealed_member(integrator: Integrator, steady: SteadyState,
                 break
             step = F * (drift_step / scale)
         if moved is None:
+            target = current.invariants + step
+            if any(branch == current.branch and
+                   np.abs(u - current.invariants).max() <= CYCLE_DISTANCE and
+                   np.abs(t - target).max() <= CYCLE_DISTANCE for u, branch, t in visited):
+                alternates = True  # this step was taken before from here: it repeats
+                break
+            visited.append((current.invariants, current.branch, target))
             try:
-                moved = selector.probe(current.invariants + step, current.state)
+                moved = selector.probe(target, current.state)
             except SimulationError as error:
                 if error.kind not in EXTRAPOLATION_FAILURES:
                     raise
@@ -385,7 +427,7 @@ def select_sealed_member(integrator: Integrator, steady: SteadyState,
         drift_ci95_per_m2_s=(float(current.drift_ci95[0]), float(current.drift_ci95[1])),
         probes=selector.probes, balanced=balanced, left_family=not current.sealed,
         period_revs=current.period_revs, multipliers=branch_multipliers[0],
-        multiplier_error=branch_multipliers[1])
+        multiplier_error=branch_multipliers[1], alternates=alternates)
     return current.state, selection
 
 
