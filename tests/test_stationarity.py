@@ -21,9 +21,11 @@ import scipy.special
 import scipy.stats
 
 from hammerstudy.metrics.stationarity import (
+    MAX_LAG1_CORRELATION,
     MIN_BATCHES,
     MeanEstimate,
     batch_means,
+    lag1_autocorrelation,
     default_batch_count,
     is_stationary,
     mser_statistic,
@@ -125,6 +127,72 @@ def test_batch_means_half_width_of_alternating_batches():
     assert estimate.half_width == pytest.approx(2.262157 / 3.0, rel=1e-6)
     at_90 = batch_means(values, n_batches=10, confidence=0.90).half_width
     assert at_90 == pytest.approx(1.833113 / 3.0, rel=1e-6)
+
+
+# ------------------------------------------------------------- correlated batches
+def _ar1_with(phi: float, rng: np.random.Generator, shape: tuple[int, ...]) -> np.ndarray:
+    """Zero-mean, unit-variance AR(1) series of coefficient ``phi`` (stationary start)."""
+    innovations = rng.standard_normal(shape) * math.sqrt(1.0 - phi**2)
+    previous = rng.standard_normal(shape[:-1] + (1,))
+    return scipy.signal.lfilter([1.0], [1.0, -phi], innovations, axis=-1, zi=phi * previous)[0]
+
+
+def test_short_batches_of_a_slow_series_undercover_and_the_lag1_correction_restores_it():
+    """A long run's case: 40 revolutions of an AR(1) series with coefficient 0.7 (a
+    correlation time of 5.7 revolutions) in 10 batches of 4. Plain batch means cover the
+    true mean 0 in about 83 % of 4000 series; with the lag-1 correction at least 91 %,
+    and at most 99 % (not an interval that covers everything). With a correlation time
+    of 19 revolutions (0.9) the correction recovers part of the loss (57 % -> 87 %)."""
+    rng = np.random.default_rng(23)
+    for phi, plain_at_most, corrected_at_least in ((0.7, 0.87, 0.91), (0.9, 0.65, 0.83)):
+        series = _ar1_with(phi, rng, (4000, 40))
+        plain = _coverage([batch_means(x, n_batches=10) for x in series], 0.0)
+        corrected = _coverage([batch_means(x, n_batches=10, lag1_correction=True)
+                               for x in series], 0.0)
+        assert plain < plain_at_most, (phi, plain)
+        assert corrected_at_least <= corrected <= 0.99, (phi, corrected)
+
+
+def test_the_lag1_correction_leaves_independent_batches_near_the_nominal_rate():
+    """Independent values (white noise, 40 in 10 batches): the corrected interval covers
+    in at most 98.5 % of 4000 series (the plain one at 95 %): the bias correction credits
+    no correlation on average."""
+    rng = np.random.default_rng(24)
+    series = rng.standard_normal((4000, 40))
+    plain = _coverage([batch_means(x, n_batches=10) for x in series], 0.0)
+    corrected = _coverage([batch_means(x, n_batches=10, lag1_correction=True)
+                           for x in series], 0.0)
+    assert 0.94 <= plain <= 0.96, plain
+    assert plain < corrected <= 0.985, corrected
+
+
+def test_lag1_autocorrelation_undoes_its_estimate_s_bias():
+    """Ten AR(1) batch means of coefficient 0.5: the raw lag-1 estimate averages about
+    0.5 - (1 + 4 0.5)/10 = 0.2 (Marriott & Pope 1954); the corrected one is within 0.08
+    of 0.5 over 4000 sequences (its limits at 0 and 0.8 aside)."""
+    rng = np.random.default_rng(25)
+    z = _ar1_with(0.5, rng, (4000, 10))
+    d = z - z.mean(axis=1, keepdims=True)
+    raw = np.sum(d[:, 1:] * d[:, :-1], axis=1) / np.sum(d * d, axis=1)
+    assert np.mean(raw) == pytest.approx(0.2, abs=0.05)
+    unlimited = (raw * 10 + 1) / 6
+    assert np.mean(unlimited) == pytest.approx(0.5, abs=0.08)
+    corrected = np.array([lag1_autocorrelation(row) for row in z])
+    assert np.all((corrected >= 0.0) & (corrected <= MAX_LAG1_CORRELATION))
+    inside = (unlimited > 0.0) & (unlimited < MAX_LAG1_CORRELATION)
+    assert np.allclose(corrected[inside], unlimited[inside], rtol=1e-12)
+
+
+def test_lag1_autocorrelation_at_its_limits():
+    """No spread: 0; alternating batch means (r = -0.9): 0, no narrowing; a ramp
+    (r = 0.7, corrected 1.33): the limit 0.8, an interval three times as wide."""
+    assert lag1_autocorrelation(np.full(10, 3.0)) == 0.0
+    assert lag1_autocorrelation(np.tile([1.0, -1.0], 5)) == 0.0
+    assert lag1_autocorrelation(np.arange(10.0)) == MAX_LAG1_CORRELATION
+    values = np.repeat(np.arange(10.0), 4)  # batch means 0 ... 9
+    widened = batch_means(values, n_batches=10, lag1_correction=True).half_width
+    assert widened == pytest.approx(3.0 * batch_means(values, n_batches=10).half_width,
+                                    rel=1e-12)
 
 
 # --------------------------------------------------------------------------- r.m.s. and ratio

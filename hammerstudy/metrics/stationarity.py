@@ -10,7 +10,8 @@ estimate with an honest error bar:
   transient, by MSER-5 (White 1997; Franklin & White 2008), and whether what remains
   may be treated as stationary;
 * :func:`batch_means` — the mean and its confidence-interval half width by
-  non-overlapping batch means (Schmeiser 1982);
+  non-overlapping batch means (Schmeiser 1982), optionally widened for correlated
+  batches (:func:`lag1_autocorrelation`; Marriott & Pope 1954);
 * :func:`ratio_batch_means` — a ratio of means (e.g. blow energy per blow [J]) with
   the delta-method batch-means interval (Muñoz & Glynn 1997);
 * :func:`root_mean_square` — the r.m.s. ``sqrt(mean of mean squares)`` with its
@@ -37,6 +38,8 @@ Muñoz, D. F., Glynn, P. W. (1997). A batch means methodology for estimation of 
 nonlinear function of a steady-state mean. *Management Science* 43(8), 1121-1135.
 Cochran, W. G. (1977). *Sampling Techniques*, 3rd ed., Wiley, §6.3-6.4 (the variance
 of the ratio estimator).
+Marriott, F. H. C., Pope, J. A. (1954). Bias in the estimation of autocorrelations.
+*Biometrika* 41(3/4), 390-402.
 """
 
 from __future__ import annotations
@@ -57,6 +60,8 @@ __all__ = [
     "is_stationary",
     "default_batch_count",
     "batch_means",
+    "lag1_autocorrelation",
+    "MAX_LAG1_CORRELATION",
     "ratio_batch_means",
     "root_mean_square",
 ]
@@ -66,6 +71,10 @@ MIN_BATCHES = 10
 after truncation (Schmeiser 1982 argues for 10 to 30 batches)."""
 MAX_BATCHES = 30
 """Most batches the default rule of :func:`default_batch_count` uses (Schmeiser 1982)."""
+MAX_LAG1_CORRELATION = 0.8
+"""The largest lag-1 correlation of batch means :func:`lag1_autocorrelation` credits
+(an interval at most three times as wide): beyond it ten batches cannot tell a slow
+drift from correlation."""
 
 
 @dataclass(frozen=True)
@@ -253,15 +262,39 @@ def _t_quantile(confidence: float, degrees_of_freedom: int) -> float:
     return float(scipy.stats.t.ppf(0.5 + 0.5 * confidence, degrees_of_freedom))
 
 
-def _half_width(batch_statistics: np.ndarray, confidence: float) -> float:
-    """Student-t half width ``t_{b-1} · s / sqrt(b)`` of ``b`` batch statistics."""
+def lag1_autocorrelation(batch_statistics: np.ndarray) -> float:
+    """The lag-1 autocorrelation of ``b`` batch statistics, corrected for the bias of
+    its estimate, and limited to ``[0, MAX_LAG1_CORRELATION]``.
+
+    ``r = Σ d_j d_{j+1} / Σ d_j²`` with ``d`` the deviations from their mean
+    underestimates an AR(1) coefficient ``ρ`` by about ``(1 + 4ρ) / b`` (Marriott &
+    Pope 1954), a lot for ten batches: ``ρ ≈ (r b + 1) / (b - 4)`` undoes it."""
+    b = batch_statistics.size
+    d = batch_statistics - batch_statistics.mean()
+    total = float(np.sum(d * d))
+    if b < 5 or total == 0.0:
+        return 0.0
+    r = float(np.sum(d[1:] * d[:-1])) / total
+    return min(max((r * b + 1.0) / (b - 4.0), 0.0), MAX_LAG1_CORRELATION)
+
+
+def _half_width(batch_statistics: np.ndarray, confidence: float,
+                lag1_correction: bool = False) -> float:
+    """Student-t half width ``t_{b-1} · s / sqrt(b)`` of ``b`` batch statistics; with
+    ``lag1_correction`` times ``sqrt((1 + ρ) / (1 - ρ))``, ``ρ`` their
+    :func:`lag1_autocorrelation` (adjacent batches correlated as an AR(1))."""
     b = batch_statistics.size
     spread = float(np.std(batch_statistics, ddof=1))
-    return _t_quantile(confidence, b - 1) * spread / math.sqrt(b)
+    half = _t_quantile(confidence, b - 1) * spread / math.sqrt(b)
+    if lag1_correction:
+        rho = lag1_autocorrelation(batch_statistics)
+        half *= math.sqrt((1.0 + rho) / (1.0 - rho))
+    return half
 
 
 def batch_means(
-    values, *, n_batches: int | None = None, confidence: float = 0.95
+    values, *, n_batches: int | None = None, confidence: float = 0.95,
+    lag1_correction: bool = False,
 ) -> MeanEstimate:
     """Steady-state mean with its confidence interval by non-overlapping batch means.
 
@@ -269,6 +302,12 @@ def batch_means(
     the start, keeping the newest data); the batch means ``Z_j`` are treated as
     independent and normal, so the interval is ``Z̄ ± t_{b-1, (1+c)/2} · s_Z / sqrt(b)``
     (Schmeiser 1982). The series should already be truncated (:func:`mser_truncation`).
+
+    Batches shorter than the series' correlation time are correlated themselves, and
+    the interval is then too narrow: ``lag1_correction`` widens it by
+    ``sqrt((1 + ρ) / (1 - ρ))``, the variance of the mean of an AR(1) sequence of batch
+    means, with ``ρ`` their bias-corrected :func:`lag1_autocorrelation` (1 when it is
+    not positive).
 
     Parameters
     ----------
@@ -278,6 +317,8 @@ def batch_means(
         Batches ``b`` >= 2; default :func:`default_batch_count` (10 to 30).
     confidence : float
         Confidence level in (0, 1), default 0.95.
+    lag1_correction : bool
+        Widen the interval for correlated batches (above).
 
     Returns
     -------
@@ -294,11 +335,13 @@ def batch_means(
         return MeanEstimate(mean, math.inf, 1, m)
     if np.all(used == used[0]):
         return MeanEstimate(mean, 0.0, b, m)
-    return MeanEstimate(mean, _half_width(used.reshape(b, m).mean(axis=1), level), b, m)
+    return MeanEstimate(mean, _half_width(used.reshape(b, m).mean(axis=1), level,
+                                          lag1_correction), b, m)
 
 
 def ratio_batch_means(
-    numerators, denominators, *, n_batches: int | None = None, confidence: float = 0.95
+    numerators, denominators, *, n_batches: int | None = None, confidence: float = 0.95,
+    lag1_correction: bool = False,
 ) -> MeanEstimate:
     """Ratio of means ``R = Σ num / Σ den`` with its delta-method batch-means interval.
 
@@ -348,12 +391,13 @@ def ratio_batch_means(
     y = top.reshape(b, m).mean(axis=1)
     x = bottom.reshape(b, m).mean(axis=1)
     residuals = y - ratio * x
-    half = _half_width(residuals, level) / abs(total / (b * m))
+    half = _half_width(residuals, level, lag1_correction) / abs(total / (b * m))
     return MeanEstimate(ratio, half, b, m)
 
 
 def root_mean_square(
-    mean_squares, *, n_batches: int | None = None, confidence: float = 0.95
+    mean_squares, *, n_batches: int | None = None, confidence: float = 0.95,
+    lag1_correction: bool = False,
 ) -> MeanEstimate:
     """R.m.s. ``sqrt(mean of per-revolution mean squares)`` with its delta-method interval.
 
@@ -381,7 +425,8 @@ def root_mean_square(
     squares = _require_series(mean_squares, "mean_squares")
     if (squares < 0.0).any():
         raise ValueError("mean_squares contains negative values: a mean square is >= 0")
-    estimate = batch_means(squares, n_batches=n_batches, confidence=confidence)
+    estimate = batch_means(squares, n_batches=n_batches, confidence=confidence,
+                           lag1_correction=lag1_correction)
     value = math.sqrt(estimate.mean)
     if estimate.half_width == 0.0 or math.isinf(estimate.half_width):
         half = estimate.half_width

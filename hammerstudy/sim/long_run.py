@@ -33,7 +33,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..kernel.hammer import Counter, Record
+from ..kernel.hammer import Record
 from ..metrics.stationarity import is_stationary, mser_truncation
 from ..metrics.weighting import FILTER_WARM_UP_S, WeightingFilter
 from .integrate import Integrator
@@ -53,17 +53,20 @@ __all__ = ["LongRun", "measure_long_run", "perturbation_of", "lyapunov_decided",
 
 #: Stationarity, the stopping rule and a period are checked every this many revolutions
 #: (from the first revolution at which a mean can be taken: the W_h warm-up and
-#: MIN_MEASURED_REVOLUTIONS), each stretch one integration.
+#: MIN_MEASURED_REVOLUTIONS), each stretch one integration; the last stretch is the
+#: run's series.
 CHECK_REVOLUTIONS = 8
-#: The run's series: its last this many revolutions (two stretches).
-TAIL_REVOLUTIONS = 16
 #: MSER batch size [revolutions]: MSER-2, so that a stationary series is recognised
 #: after 40 revolutions (MSER-5 would need 100).
 MSER_BATCH = 2
 #: Per-revolution values whose stationarity is tested.
 STATIONARITY_KEYS = ("handle_hw_ms", "p_max", "cut_max", "blows")
-#: Fewest revolutions a long-run mean is taken over (20 batches of 2).
-MIN_MEASURED_REVOLUTIONS = 40
+#: Fewest revolutions a long-run mean is taken over (24 MSER batches of 2; at least
+#: 20 for the stationarity test). A chaotic motion stays correlated over many
+#: revolutions, and over 40 the intervals of the rows of a design covered a 10 times
+#: longer run's mean for 86-89 % of (row, metric) pairs, against 94 % expected; over
+#: 48 with the lag-1 correction, 96 % (docs/model.md, "Measuring a motion").
+MIN_MEASURED_REVOLUTIONS = 48
 #: The Lyapunov estimate: intervals (revolutions) followed, of which the first are
 #: dropped while the separation turns into the leading direction.
 LYAPUNOV_INTERVALS = 40
@@ -90,8 +93,8 @@ PERIOD_FOUND_FACTOR = 3.0
 @dataclass
 class LongRun:
     """A measured non-periodic motion: its metrics (with ``_ci95`` half-widths), its last
-    :data:`TAIL_REVOLUTIONS` revolutions as one record (the run's series), and how it
-    was measured."""
+    stretch of :data:`CHECK_REVOLUTIONS` revolutions as one record (the run's series),
+    and how it was measured."""
 
     metrics: dict[str, float]
     record: Record
@@ -143,12 +146,14 @@ class _Columns:
         return {k: v[span] for k, v in self.columns.items()}
 
 
-def _truncation(revolutions: _Columns, warm_up: int) -> tuple[int, bool]:
+def _truncation(revolutions: _Columns | list[dict[str, float]],
+                warm_up: int) -> tuple[int, bool]:
     """Where the stationary part of the per-revolution series begins, and whether it
     has been reached (every tested series stationary after its MSER truncation)."""
     drop, stationary = warm_up, True
     for key in STATIONARITY_KEYS:
-        series = revolutions.columns[key][warm_up:]
+        series = (revolutions.columns[key] if isinstance(revolutions, _Columns) else
+                  np.array([r[key] for r in revolutions]))[warm_up:]
         if np.ptp(series) == 0.0:  # a constant (one blow every revolution): no transient
             continue
         drop = max(drop, warm_up + mser_truncation(series, MSER_BATCH))
@@ -183,9 +188,8 @@ def measure_long_run(integrator: Integrator, state: np.ndarray,
     # and the fewest measured revolutions), then every CHECK_REVOLUTIONS: a first,
     # shorter stretch puts them there, so that no revolution is integrated past the
     # point where the stopping rule could have stopped
-    first_check = warm_up + min(MIN_MEASURED_REVOLUTIONS, measure_revs)
+    first_check = warm_up + MIN_MEASURED_REVOLUTIONS
     stretch = first_check % CHECK_REVOLUTIONS or CHECK_REVOLUTIONS
-    recent: list[Record] = []
     while True:
         # one integration per check: a restart every revolution would add its own noise
         piece = integrator.sampled(sections[-1], stretch, "measurement")
@@ -193,8 +197,7 @@ def measure_long_run(integrator: Integrator, state: np.ndarray,
             handle_acceleration(piece, context.hand)[: stretch * per_rev])
         table, previous_onset = revolution_table(piece, stretch, weighted, context,
                                                  previous_onset)
-        recent = [*recent, piece][-2:]
-        tail = _tail(recent, per_rev)
+        tail = piece
         revolutions.extend(table)
         sections.extend(np.ascontiguousarray(piece.states[:, (i + 1) * per_rev])
                         for i in range(stretch))
@@ -216,44 +219,12 @@ def measure_long_run(integrator: Integrator, state: np.ndarray,
             if _precise_enough(metrics, settings.mean_tolerance):
                 return _result(revolutions, sections, tail, context, settings, integrator,
                                drop, n, True, "sim.mean_tolerance")
-        if out_of_time:
-            drop = min(drop, max(n - MIN_MEASURED_REVOLUTIONS, 0))
+        if out_of_time:  # the fewest revolutions where MSER would keep fewer, but never
+            # the W_h filter's warm-up
+            drop = min(drop, max(n - MIN_MEASURED_REVOLUTIONS, warm_up))
             return _result(revolutions, sections, tail, context, settings, integrator,
                            drop, n, stationary,
                            "sim.max_measure_s" if stationary else "sim.max_settle_s")
-
-
-def _tail(pieces: list[Record], per_rev: int) -> Record:
-    """The last :data:`TAIL_REVOLUTIONS` (or fewer) revolutions of consecutive sampled
-    pieces as one record, the run's series: the last piece, joined to the one before
-    where it is shorter."""
-    last = pieces[-1]
-    if len(pieces) < 2 or last.peaks.shape[0] >= TAIL_REVOLUTIONS:
-        return last
-    return join_records(pieces[-2], last)
-
-
-def join_records(first: Record, second: Record) -> Record:
-    """Two sampled records of whole revolutions, the second integrated on from the
-    first's last sample (both counted from their start), as one: the samples (the
-    first's closing sample is the second's first), the onsets (the second's shifted by
-    the first's span), the per-revolution extremes and the counters (summed)."""
-    span_s = (first.states.shape[1] - 1) * first.sample_step_s
-    counts = [min(int(r.counters[Counter.STRIKER_BOLT_ONSETS]), r.onset_times.size)
-              for r in (first, second)]
-
-    def samples(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-        return np.concatenate([a[:, :-1], b], axis=1)
-
-    return Record(
-        first.first_sample_s, first.sample_step_s,
-        samples(first.states, second.states), samples(first.derivatives, second.derivatives),
-        samples(first.aux, second.aux), first.count_from_s,
-        np.concatenate([first.onset_times[:counts[0]],
-                        second.onset_times[:counts[1]] + span_s]),
-        np.concatenate([first.onset_velocities[:counts[0]],
-                        second.onset_velocities[:counts[1]]]),
-        np.concatenate([first.peaks, second.peaks]), first.counters + second.counters)
 
 
 def _period(integrator: Integrator, sections: np.ndarray, settings: SimulationSettings):

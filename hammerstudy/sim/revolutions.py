@@ -82,7 +82,9 @@ SHARE_METRICS = ("multi_impact_share", "sealed_share", "skipped_blow_share")
 #: each batch spans as many revolutions as it can (a chaotic motion's per-revolution
 #: values stay correlated over a second or more; short batches would make the interval
 #: too narrow: the tolerance ladder found chaotic means 1.4-3.4 times their interval
-#: apart with sqrt(n) batches).
+#: apart with sqrt(n) batches). Even so adjacent batches stay correlated, and every
+#: long-run interval is widened for it (the lag-1 correction of
+#: hammerstudy.metrics.stationarity.batch_means; benchmarks/bench_ci_coverage.py).
 LONG_RUN_BATCHES = 10
 #: Every metric given with a ``_ci95`` half-width.
 AVERAGED_METRICS = (
@@ -324,7 +326,8 @@ def summarise(revolutions: Sequence[Mapping[str, float]] | Mapping[str, np.ndarr
     T = context.revolution_s
 
     def mean(x: np.ndarray):
-        return _exact(x) if periodic else batch_means(x, n_batches=LONG_RUN_BATCHES)
+        return _exact(x) if periodic else batch_means(x, n_batches=LONG_RUN_BATCHES,
+                                                       lag1_correction=True)
 
     m: dict[str, float] = {}
 
@@ -335,7 +338,8 @@ def summarise(revolutions: Sequence[Mapping[str, float]] | Mapping[str, np.ndarr
     for metric, key in RMS_METRICS:
         if key in values:
             put(metric, _exact(np.array([math.sqrt(np.mean(values[key]))])) if periodic
-                else root_mean_square(values[key], n_batches=LONG_RUN_BATCHES))
+                else root_mean_square(values[key], n_batches=LONG_RUN_BATCHES,
+                                      lag1_correction=True))
     for metric, key in MEAN_METRICS:
         put(metric, mean(values[key]))
     blows = values["blows"]
@@ -343,7 +347,8 @@ def summarise(revolutions: Sequence[Mapping[str, float]] | Mapping[str, np.ndarr
     if blows.sum() > 0:
         put("blow_energy_j", _exact(np.array([values["energy_j"].sum() / blows.sum()]))
             if periodic else ratio_batch_means(values["energy_j"], blows,
-                                               n_batches=LONG_RUN_BATCHES))
+                                               n_batches=LONG_RUN_BATCHES,
+                                               lag1_correction=True))
     else:
         m["blow_energy_j"], m["blow_energy_j_ci95"] = 0.0, 0.0
     put("impact_power_w", mean(values["energy_j"] / T))
