@@ -286,23 +286,56 @@ def run_scipy(problem: Problem, method: str, rtol: float, functions: dict) -> di
 def run_located(problem: Problem, y0: np.ndarray, method: str, rtol: float,
                 revolutions: int, functions: dict) -> dict:
     """solve_ivp over ``revolutions`` from the section state ``y0`` in a fixed mode
-    between located switches: each of :data:`LOCATED` is a terminal event in the
-    direction that leaves its mode; at the first one the mode flips and the integration
-    restarts there (SciPy picks the new first step). As our kernel does, minus the held
-    seat."""
+    between located switches, as our kernel integrates: each of :data:`LOCATED` is a
+    terminal event in the direction that leaves its mode; at the first one the mode
+    changes as ``hammer._change_mode`` changes it (a seat crossed back within
+    ``SLIDE_DETECT_S`` holds the bolt while the seat force stays in (0, F_S_min)) and
+    the integration restarts there (SciPy picks the new first step)."""
+    p = problem.integrator.model.parameters
+    seat, held = Switch.BUSHING_SEAT, kernel.SEAT_HELD
     f = PythonRHS(problem.integrator.model, y0.size, functions, mode=[0.0])
     f.mode = [1.0 if s > 0.0 else 0.0 for s in f.switches(y0)]
+
+    def seat_force(t, y) -> float:
+        f.evaluate(t, y)
+        return f.aux[A.F_SPRING]
+
+    def change(k: int, t: float, y: np.ndarray, last_seat: float) -> float:
+        if k != seat:
+            f.mode[k] = 1.0 - f.mode[k]
+            return last_seat
+        if f.mode[k] > held - 0.5:  # leaving the held mode: to the side the force says
+            f.mode[k] = 1.0 if seat_force(t, y) <= 0.5 * p[P.F_S_MIN] else 0.0
+            return t
+        if t - last_seat < kernel.SLIDE_DETECT_S:  # back at once: does the seat hold?
+            previous, f.mode[k] = f.mode[k], held
+            if 0.0 < seat_force(t, y) < p[P.F_S_MIN]:
+                y[S.Z_BOLT] = y[S.Z_BODY] + p[P.L_UCD] + p[P.L_CBC_MAX]
+                y[S.V_BOLT] = y[S.V_BODY]
+                return t
+            f.mode[k] = previous
+        f.mode[k] = 1.0 - f.mode[k]
+        return t
+
     t, y, t_end = 0.0, y0.copy(), revolutions * problem.T
     tolerances = scipy_tolerances(problem, rtol)
     switches = steps = restarts = 0
+    last_seat = -1.0
     start = CLOCK()
-    while t < t_end * (1.0 - 1e-12) and restarts < 100_000:
+    # a run that restarts 200 times a revolution chatters at a switch: stop it there
+    while t < t_end * (1.0 - 1e-12) and restarts < 200 * revolutions:
         events = []
         for k in LOCATED:
-            def event(t, y, k=k):
-                return f.switches(y)[k]
+            if k == seat and f.mode[k] > held - 0.5:
+                def event(t, y):  # the held seat's force margin
+                    force = seat_force(t, y)
+                    return min(force, p[P.F_S_MIN] - force)
+                event.direction = -1.0
+            else:
+                def event(t, y, k=k):
+                    return f.switches(y)[k]
+                event.direction = -1.0 if f.mode[k] > 0.5 else 1.0
             event.terminal = True
-            event.direction = -1.0 if f.mode[k] > 0.5 else 1.0
             events.append(event)
         sol = solve_ivp(f, (t, t_end), y, method=method, events=events, **tolerances)
         if sol.status < 0:
@@ -312,13 +345,13 @@ def run_located(problem: Problem, y0: np.ndarray, method: str, rtol: float,
         if sol.status == 1:
             t, i = min((float(te[0]), i) for i, te in enumerate(sol.t_events) if len(te))
             y = sol.y_events[i][0].copy()
-            f.mode[LOCATED[i]] = 1.0 - f.mode[LOCATED[i]]
+            last_seat = change(LOCATED[i], t, y, last_seat)
             switches += 1
         else:
             t = t_end
-    return {"cpu": CLOCK() - start, "calls": f.calls / revolutions,
-            "steps": steps / revolutions, "switches": switches / revolutions,
-            "reached": t / problem.T}
+    reached = t / problem.T  # revolutions
+    return {"cpu": CLOCK() - start, "calls": f.calls / reached,
+            "steps": steps / reached, "switches": switches / reached, "reached": reached}
 
 
 # ------------------------------------------------------------------ one RHS call
@@ -412,7 +445,7 @@ for line in sys.stdin:
     start = clock()
     result = hs.simulate(overrides)
     out = {"call_s": clock() - start, **seen, "orbit": getattr(result, "orbit", ""),
-           "regime": result.regime}
+           "period": getattr(result, "period_revs", 0), "regime": result.regime}
     del result
     print(json.dumps(out), flush=True)
 """
@@ -564,10 +597,12 @@ def main() -> None:
     tighter_s, tighter = problem.integrate(sampled=False, rtol=rtol / 10)
     # from the section where the window's measurement starts, on the settled motion
     settled = np.ascontiguousarray(result.states[0])
-    located_revs = 1 if args.smoke else problem.measured
-    located = {m: run_located(problem, settled, m, rtol, located_revs, functions)
-               for m in ("RK45", "DOP853")}
-    _, ours_settled = problem.integrate(sampled=False, y0=settled, revolutions=located_revs)
+    located_revs = 1 if args.smoke else min(2, problem.measured)
+    located_rtols = (rtol,) if args.smoke else (rtol, rtol / 100)
+    located = {(m, r): run_located(problem, settled, m, r, located_revs, functions)
+               for r in located_rtols for m in ("RK45", "DOP853")}
+    ours_settled = {r: problem.integrate(sampled=False, y0=settled, revolutions=located_revs,
+                                         rtol=r)[1] for r in located_rtols}
     steps = c[Counter.ACCEPTED] + c[Counter.REJECTED] + c[Counter.EVENT_RETRIES]
     print(f"\nRHS calls per revolution ({revs} revolutions) and what sets them")
     def cause(label: str, counter: Counter, calls_each: int) -> list[str]:
@@ -590,16 +625,22 @@ def main() -> None:
     print(f"  with rtol {rtol / 10:g}: {tighter[Counter.RHS_CALLS] / revs:.0f} RHS calls / rev "
           f"({tighter[Counter.RHS_CALLS] / stepping_counters[Counter.RHS_CALLS]:.2f}x; a "
           f"5th-order method's steps grow as rtol^-1/5: {10 ** 0.2:.2f}x)")
-    print(f"  a higher-order pair? SciPy with the switches located (a fixed mode between "
-          f"them; the {located_revs} measured revolutions from the window's first section; "
-          f"rtol {rtol:g}, the same max_step):")
-    for m, r in located.items():
-        print(f"    {m:6s}: {r['calls']:.0f} RHS calls / rev, {r['steps']:.1f} steps / rev, "
-              f"{r['switches']:.1f} switches / rev found ({r['cpu']:.1f} s)")
-    o = ours_settled / located_revs
-    print(f"    ours  : {o[Counter.RHS_CALLS]:.0f} RHS calls / rev, "
-          f"{o[Counter.ACCEPTED] + o[Counter.REJECTED] + o[Counter.EVENT_RETRIES]:.1f} steps "
-          f"/ rev, {o[Counter.SWITCH_CROSSINGS]:.1f} mode changes / rev")
+    print(f"  a higher-order pair? SciPy's RK45 and its 8th-order DOP853 with the switches "
+          f"located (a fixed mode between them, our mode changes), over the first "
+          f"{located_revs} measured revolutions, the same max_step:")
+    pairs = []
+    for (m, r), run in located.items():
+        stopped = (f"stopped after {run['reached']:.2f} rev (chattering)"
+                   if run["reached"] < located_revs * (1.0 - 1e-9) else "")
+        pairs.append([f"{m} rtol {r:g}", f"{run['calls']:.0f}", f"{run['steps']:.1f}",
+                      f"{run['switches']:.1f}", f"{run['cpu']:.1f}", stopped])
+    for r, o in ours_settled.items():
+        o = o / located_revs
+        pairs.append([f"ours rtol {r:g}", f"{o[Counter.RHS_CALLS]:.0f}",
+                      f"{o[Counter.ACCEPTED] + o[Counter.REJECTED] + o[Counter.EVENT_RETRIES]:.1f}",
+                      f"{o[Counter.SWITCH_CROSSINGS]:.1f}", "", ""])
+    _common.table(["pair", "RHS calls / rev", "steps / rev", "switches / rev", "s", "note"],
+                  pairs)
 
     # -------------------------------------------------------------- what bounds µs / call
     sampling_s = ours["integration"] - stepping_s
@@ -692,7 +733,8 @@ def main() -> None:
         "{} {:.3f} % ({})".format(row[1], *largest(row[-2], reference)) for row in rows[:-1]))
 
     if args.baseline:
-        jobs = {f"{duration:g}-s window": span, "default run (nominal)": extra}
+        jobs = {f"{duration:g}-s window": span, "default run (nominal)": extra,
+                "period-1 run (tool.speed_bpm=1600)": [*extra, "tool.speed_bpm=1600"]}
         compared = before_after(args.baseline, jobs, rounds)
         print(f"\nBefore / after: our kernel at {args.baseline} (baseline) and this checkout, "
               f"each in its own worker process, taking turns, {rounds} rounds (medians; "
@@ -720,9 +762,10 @@ def main() -> None:
                 table.append([f"{label}: RHS calls / revolution", f"{b_calls / revs:.0f}",
                               f"{t_calls / revs:.0f}", f"{b_calls / t_calls:.2f}"])
             else:
-                table.append([f"{label}: orbit / regime", f"{base[0]['orbit']} / "
-                              f"{base[0]['regime']}", f"{this[0]['orbit']} / "
-                              f"{this[0]['regime']}", ""])
+                table.append([f"{label}: orbit (period) / regime",
+                              f"{base[0]['orbit']} ({base[0]['period']}) / {base[0]['regime']}",
+                              f"{this[0]['orbit']} ({this[0]['period']}) / {this[0]['regime']}",
+                              ""])
         _common.table(["figure", "baseline", "this checkout", "baseline / this"], table)
 
     print("\nTargets (reported, not asserted)")
