@@ -9,9 +9,8 @@ Inputs and outputs are flat float64 arrays grouped in three named tuples, so tha
 compilation serves every design point (nothing is closed over):
 
 * :class:`Model` — the parameter vector ``p`` (indexed by :class:`P`, filled by
-  :func:`hammerstudy.kernel.pack.pack_model`) and the hand-arm matrices: the inverse
-  mass matrix (n×n) and the stiffness and damping matrices ((n+1)×(n+1), index 0 the
-  handle);
+  :func:`hammerstudy.kernel.pack.pack_model`) and the hand-arm coupling, the hand's
+  equations of motion with its inverse mass matrix folded in ((2n+2)×(n+1));
 * :class:`StepControl` — the settings of the adaptive integrator;
 * :class:`Record` — what an integration writes: samples of the state, its derivative
   and the auxiliary outputs (:class:`A`) on a fixed grid, channel-major
@@ -30,6 +29,14 @@ cross-check (:func:`integrate_rk4`). References: Dormand & Prince (1980), *J. Co
 Appl. Math.* 6, 19-26; dense output and step control after Hairer, Nørsett & Wanner,
 *Solving Ordinary Differential Equations I*, 2nd ed. (1993), §II.4-II.6 (DOPRI5),
 §IV.2 (PI control). The equations are derived in ``docs/model.md``.
+
+Speed (``benchmarks/README.md``, ``bench_solver.py``): the functions that allocate
+nothing (:func:`rhs`, :func:`switches`, the sampling and switch-location helpers and
+the stepping loop ``_dopri5``) are compiled with ``_nrt=False``, numba's long-standing
+flag for code without its reference counting, which otherwise costs seven atomic
+increments and decrements per call of :func:`rhs`; a function there that allocated
+would fail to compile. The per-run constants the right-hand side would recompute on
+every call are packed once by :func:`~hammerstudy.kernel.pack.pack_model`.
 """
 
 from __future__ import annotations
@@ -279,7 +286,7 @@ class Model(NamedTuple):
     """
 
     parameters: np.ndarray  # (P.SIZE,)
-    hand_coupling: np.ndarray  # (2n+2, n+1) [N/m, N s/m; 1/s^2, 1/s and per kg, kg m^2]
+    hand_coupling: np.ndarray  # (2n+2, n+1); column 0 [N/m, N s/m], the others [1/s^2, 1/s]
 
 
 class StepControl(NamedTuple):
@@ -392,7 +399,7 @@ CRANK_SINCOS_LIMIT_RAD = 1.0e6
 def crank_sincos(theta):
     """``(sin theta, cos theta)`` of the crank angle [rad], both from one reduction.
 
-    Two calls of the C library cost a sixth of the right-hand side; this is fdlibm's
+    Two calls of the C library cost an eighth of the right-hand side; this is fdlibm's
     method (theta = n pi/2 + y, |y| <= pi/4, the two kernel polynomials, the quadrant
     from n mod 4), within 1.2e-16 of ``math.sin`` / ``math.cos`` for |theta| <
     :data:`CRANK_SINCOS_LIMIT_RAD` (``tests/test_kernel.py``), the C library's beyond.
@@ -932,10 +939,10 @@ _DOPRI5_SWITCH_VECTORS = 4
 
 @nb.njit(cache=True, _nrt=False)
 def _dopri5(y, t0, model, control, record, vectors, switch_vectors, aux, work, sample_rows):
-    """The steps of :func:`integrate_dopri5` from state ``y`` (overwritten), in scratch
-    arrays it allocates; ``sample_rows`` from :func:`_sample_rows`. Compiled without
-    the reference counting of arrays (nothing here allocates), which cost about a
-    tenth of the time of a step."""
+    """The steps of :func:`integrate_dopri5` from state ``y`` (overwritten), in the
+    scratch arrays it allocates; ``sample_rows`` from :func:`_sample_rows`. Compiled
+    without numba's reference counting of arrays (nothing here allocates): the counting
+    cost a tenth of a right-hand-side call and more of the sampling pass."""
     p = model.parameters
     hand = model.hand_coupling
     rtol = control.rtol
