@@ -209,6 +209,48 @@ def test_classify_thresholds():
     assert classify(LyapunovEstimate(-0.31, 0.2, 100), tolerance_1_s=0.1) == "periodic"
 
 
+def test_the_estimate_stops_where_decided_says_and_agrees_with_the_full_one():
+    """The logistic map (exponent ln 2 per step): asked from discard + 21 intervals on,
+    every 4, a ``decided`` that is always true stops it at the first question, one that
+    is never true runs all ``n_intervals``; the early estimate uses the first intervals of
+    the full one, so their means agree within the early half-width."""
+    def logistic(state, k):
+        return 4.0 * state * (1.0 - state)
+
+    asked = []
+
+    def never(estimate):
+        asked.append(estimate.n_intervals)
+        return False
+
+    kwargs = dict(interval_s=1.0, n_intervals=60, perturbation=1e-9, discard=8)
+    full = largest_lyapunov_exponent(logistic, [0.3], decided=never, **kwargs)
+    early = largest_lyapunov_exponent(logistic, [0.3], decided=lambda e: True, **kwargs)
+    assert full.n_intervals == 52 and early.n_intervals == 21
+    assert asked == [21, 25, 29, 33, 37, 41, 45, 49]  # 60 itself is the end, not a question
+    assert abs(early.exponent_1_s - full.exponent_1_s) <= early.half_width_1_s
+    plain = largest_lyapunov_exponent(logistic, [0.3], **kwargs)
+    assert plain == full  # without the question, the same numbers
+
+
+def test_a_long_run_s_estimate_is_decided_two_half_widths_from_each_boundary():
+    """``lyapunov_decided``: the boundaries are ± (threshold + half-width); an exponent
+    2 half-widths beyond the upper one (chaotic) or inside both by 2 (a torus) is decided,
+    one just short of it is not, nor is an exponent without an interval."""
+    from hammerstudy.sim.long_run import LYAPUNOV_DECIDED_HALF_WIDTHS as k
+    from hammerstudy.sim.long_run import lyapunov_decided
+
+    threshold, half = 0.3, 1.0
+    upper = threshold + half
+    assert k == 2.0
+    assert lyapunov_decided(LyapunovEstimate(upper + k * half + 1e-3, half, 21), threshold)
+    assert not lyapunov_decided(LyapunovEstimate(upper + k * half - 1e-3, half, 21),
+                                threshold)
+    assert not lyapunov_decided(LyapunovEstimate(0.0, half, 21), threshold)  # 1.3 from each
+    assert lyapunov_decided(LyapunovEstimate(0.0, 0.1, 21), threshold)  # 0.4 > 0.2 from each
+    assert not lyapunov_decided(LyapunovEstimate(5.0, math.inf, 21), threshold)
+
+
 # --------------------------------------------------------------------------- bad input
 def _identity(state, k):
     return state

@@ -577,3 +577,37 @@ def test_borderline_rows_are_counted_per_orbit_label_and_dotted_on_the_map():
     assert "borderline label (3 runs, 50 %)" in labels
     assert "| borderline |" not in "\n".join(regime_share_lines(
         frame.drop(columns="orbit_borderline")))  # an older store: no column, no claim
+
+
+def test_aperiodic_rows_are_named_explained_ringed_and_counted():
+    """A study run with sim.lyapunov=false labels its motions without a period
+    ``aperiodic``: the reports name and explain the label, the regime map rings those rows
+    in their own marker with a legend entry, the table of orbit labels counts them, and
+    the missing-CI line counts them among the noisy rows."""
+    from hammerstudy.report.common import (
+        MARKED_ORBITS,
+        ORBIT_MEANINGS,
+        orbit_name,
+        orbit_style,
+        regime_guide,
+        regime_share_lines,
+    )
+    from hammerstudy.report.noise import missing_ci_line
+    from hammerstudy.sim.orbit import ORBITS
+
+    assert "aperiodic" in ORBITS and "aperiodic" in MARKED_ORBITS
+    assert orbit_name("aperiodic") == "aperiodic"
+    assert "sim.lyapunov=false" in ORBIT_MEANINGS["aperiodic"]
+    assert "aperiodic" in regime_guide()
+    colour, marker, legend = orbit_style("aperiodic")
+    assert (colour, marker) != ("0.35", "D") and "chaos or a torus" in legend
+    frame = pd.DataFrame({
+        "status": ["ok"] * 4, "regime": ["working"] * 4,
+        "orbit": ["periodic", "aperiodic", "aperiodic", "periodic"],
+        "x": [0.0, 1.0, 2.0, 3.0], "y": [1.0, 0.0, 1.0, 0.0], "m": [1.0, 2.0, 3.0, 4.0]})
+    assert re.search(r"`aperiodic` \| 2 \| 50 %", "\n".join(regime_share_lines(frame)))
+    fig = regime_map_figure(frame, "x", "y")
+    labels = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
+    assert any("chaos or a torus" in label for label in labels), labels
+    assert "2 of the 4 runs are quasi-periodic, chaotic or aperiodic" in \
+        missing_ci_line(["m"], frame)

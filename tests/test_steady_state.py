@@ -276,3 +276,23 @@ def test_periodic_orbit_is_the_orbit_whatever_sim_steady_says():
     assert t.size * (t[1] - t[0]) == pytest.approx(4 * revolution_s, rel=1e-9)
     with pytest.raises(TypeError):
         hs.periodic_orbit("tool.speed_bpm=2600")
+
+
+def test_without_the_lyapunov_estimate_a_motion_without_a_period_is_aperiodic():
+    """2600 bpm is chaotic at the defaults. With sim.lyapunov=false the same motion is
+    ``aperiodic``: not one Lyapunov revolution spent, every metric but the exponent the
+    same bit for bit (the estimate never touches the measurement), the exponent NaN, and
+    the evidence rests on the search (not borderline by a statistic it does not have)."""
+    told = hs.simulate(["tool.speed_bpm=2600"])
+    untold = hs.simulate(["tool.speed_bpm=2600", "sim.lyapunov=false"])
+    assert told.orbit in ("chaotic", "quasi_periodic") and told.stats["lyapunov_revs"] > 0
+    assert untold.orbit == "aperiodic" and "lyapunov_revs" not in untold.stats
+    assert math.isnan(untold.metrics["lyapunov_exponent_1_s"])
+    exponent = ("lyapunov_exponent_1_s", "lyapunov_exponent_1_s_ci95")
+    for key, value in told.metrics.items():
+        if key not in exponent:
+            assert untold.metrics[key] == value or (math.isnan(value) and
+                                                     math.isnan(untold.metrics[key])), key
+    assert not untold.orbit_borderline
+    assert "chaos or a torus not told apart" in untold.orbit_evidence
+    assert "no Lyapunov estimate" in untold.info["note"]

@@ -606,6 +606,9 @@ ORBIT_MEANINGS = {
     "chaotic": "no stable period, and nearby motions separate (the largest Lyapunov "
     "exponent is positive beyond its error): a stationary chaotic motion; metrics are "
     "long-run means with a 95 % batch-means CI (`<metric>_ci95`)",
+    "aperiodic": "no stable period, a stationary motion not told apart as chaotic or "
+    "quasi-periodic (no Lyapunov estimate: `sim.lyapunov=false`); metrics are long-run "
+    "means with a 95 % batch-means CI (`<metric>_ci95`)",
     "not_converged": "sim.max_settle_s ran out while the motion was still settling (not "
     "stationary); metrics from a measured window",
     "failed": "the run failed: no orbit",
@@ -617,17 +620,19 @@ ORBIT_NAMES = {
     "unstable": "unstable",
     "quasi_periodic": "quasi-periodic",
     "chaotic": "chaotic",
+    "aperiodic": "aperiodic",
     "not_converged": "not converged",
     "failed": "failed (no result)",
 }
 #: The orbit labels the maps mark (a ring around the regime's marker): the motions
 #: without a period, whose metrics are long-run means with a CI.
-MARKED_ORBITS = ("quasi_periodic", "chaotic", "unstable", "not_converged")
+MARKED_ORBITS = ("quasi_periodic", "chaotic", "aperiodic", "unstable", "not_converged")
 #: Colour, marker and legend name of each marked orbit (drawn hollow and larger than
 #: the regime markers, around them).
 ORBIT_STYLE = {
     "quasi_periodic": ("teal", "h", "quasi-periodic motion"),
     "chaotic": ("magenta", "o", "chaotic motion"),
+    "aperiodic": ("slateblue", "p", "motion without a period (chaos or a torus)"),
     "unstable": ("darkorange", "s", "motion off an unstable orbit"),
     "not_converged": ("dimgray", "D", "motion still settling"),
 }

@@ -257,8 +257,8 @@ def missing_ci_line(metrics: list[str], frame: pd.DataFrame) -> str:
             "non-periodic runs were recorded, so their noise counts as 0")
     if "orbit" in frame.columns:
         orbit = frame["orbit"].astype(object)
-        k = int(orbit.isin(("quasi_periodic", "chaotic")).sum())
+        k = int(orbit.isin(("quasi_periodic", "chaotic", "aperiodic")).sum())
         if k:
             text += (f", which understates the noise share: {k} of the {len(frame)} runs "
-                     "are quasi-periodic or chaotic")
+                     "are quasi-periodic, chaotic or aperiodic")
     return text + "."

@@ -5,7 +5,8 @@ against a threshold: the largest Floquet modulus against 1 (``periodic`` or
 ``unstable``), the measured period's closure against ``3 sim.orbit_tolerance``
 (``periodic`` or ``not_converged``), the largest Lyapunov exponent against its
 threshold (``chaotic`` or ``quasi_periodic``), the leak balance of a sealed, leak-free
-chamber (``neutral``). Each statistic is an estimate with an error, and a label whose
+chamber (``neutral``); ``aperiodic`` (no Lyapunov estimate) rests on the search alone:
+no stable period, the closest repeat no longer improving. Each statistic is an estimate with an error, and a label whose
 statistic lies within its own error of the threshold is **borderline**: another
 tolerance or a longer run may give the other label, while the metrics agree within
 their intervals (``docs/model.md#labels-and-their-evidence``). :func:`orbit_evidence`
@@ -155,17 +156,22 @@ def _label_evidence(steady: SteadyState, *, orbit_tolerance: float,
     if orbit == "unstable":
         borderline, text = _modulus_evidence(steady, exclude_neutral=False)
         return LabelEvidence(borderline, f"period {steady.period_revs} orbit: {text}")
-    if orbit in ("chaotic", "quasi_periodic"):
+    if orbit in ("chaotic", "quasi_periodic", "aperiodic"):
         run = steady.long_run
         lyapunov = None if run is None else run.lyapunov
-        if lyapunov is None:
+        if orbit == "aperiodic":  # no exponent: what decided is the search's end alone
+            borderline, text = False, ("no stable period: the closest repeat stopped "
+                                       "improving; chaos or a torus not told apart (no "
+                                       "Lyapunov estimate)")
+        elif lyapunov is None:
             return LabelEvidence(True, "no Lyapunov estimate")
-        exponent, half = lyapunov.exponent_1_s, lyapunov.half_width_1_s
-        boundary = lyapunov_threshold_1_s + half
-        side = ">" if exponent > boundary else "<="
-        borderline = abs(exponent - boundary) <= LYAPUNOV_MARGIN * half
-        text = (f"Lyapunov exponent {exponent:.3g} ± {half:.2g} /s {side} "
-                f"{lyapunov_threshold_1_s:.3g} /s + its half-width")
+        else:
+            exponent, half = lyapunov.exponent_1_s, lyapunov.half_width_1_s
+            boundary = lyapunov_threshold_1_s + half
+            side = ">" if exponent > boundary else "<="
+            borderline = abs(exponent - boundary) <= LYAPUNOV_MARGIN * half
+            text = (f"Lyapunov exponent {exponent:.3g} ± {half:.2g} /s {side} "
+                    f"{lyapunov_threshold_1_s:.3g} /s + its half-width")
         selection = steady.sealed_selection
         if selection is not None and not selection.left_family:
             text += "; sealed: " + ("leak balance within its noise" if selection.balanced

@@ -242,7 +242,7 @@ def _result(revolutions, sections, tail, context, settings, integrator, drop, n,
             stationary, stopped_by, period_found=None) -> LongRun:
     metrics = summarise(revolutions[drop:], context, periodic=False)
     lyapunov, motion = None, "not estimated"
-    if period_found is None:
+    if period_found is None and settings.lyapunov:
         lyapunov = _lyapunov(integrator, sections[drop:], settings)
         if lyapunov is not None:
             motion = classify(lyapunov, tolerance_1_s=LYAPUNOV_TOLERANCE_PER_REV

@@ -22,6 +22,8 @@ says so (``docs/model.md#regimes-and-steady-states``):
   is positive beyond its error;
 * ``quasi_periodic`` — no stable period, a stationary motion whose exponent is not
   positive: a torus;
+* ``aperiodic`` — no stable period, a stationary motion whose exponent was not
+  estimated (``sim.lyapunov=false``): chaos or a torus, not told apart;
 * ``not_converged`` — ``sim.max_settle_s`` ran out while the motion was still
   settling (not stationary).
 
@@ -57,7 +59,8 @@ from .shooting import (
 __all__ = ["SteadyState", "steady_state", "ORBITS", "same_attractor", "minimal_period",
            "measure_orbit"]
 
-ORBITS = ("periodic", "neutral", "unstable", "chaotic", "quasi_periodic", "not_converged")
+ORBITS = ("periodic", "neutral", "unstable", "chaotic", "quasi_periodic", "aperiodic",
+          "not_converged")
 #: The labels of a converged, stable (or neutral) periodic orbit.
 PERIODIC = ("periodic", "neutral")
 
@@ -467,6 +470,10 @@ def _measure_motion(integrator: Integrator, state: np.ndarray,
         orbit, (period, multipliers, residual, error) = "unstable", unstable
         note = (f"the period-{period} orbit (shooting residual {residual:.2g}) is unstable; "
                 f"{run.note}")
+    elif run.stationary and run.lyapunov is None:  # sim.lyapunov=false
+        orbit, period, multipliers = "aperiodic", 0, np.array([], dtype=complex)
+        note = (f"no stable period <= {settings.max_period_revs} revolutions, chaos or a "
+                f"torus not told apart (no Lyapunov estimate); {run.note}")
     elif run.stationary and run.motion != "periodic":
         orbit, period, multipliers = ("chaotic" if run.motion == "chaotic" else
                                       "quasi_periodic"), 0, np.array([], dtype=complex)

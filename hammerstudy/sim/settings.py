@@ -51,6 +51,10 @@ class SimulationSettings:
     max_measure_s: float = declared(
         "longest stationary span a non-periodic motion is measured over", unit="s",
         low=0.0, high=600.0, open_low=True)
+    lyapunov: bool = declared(
+        "estimate the largest Lyapunov exponent of a motion without a stable period, "
+        "which tells chaos (chaotic) from a torus (quasi_periodic); false: such a motion "
+        "is labelled aperiodic (for a study that does not need the split)")
     spin_up_s: float = declared("crank-speed ramp of the spin_up start", unit="s",
                                 low=0.0, high=10.0, open_low=True)
     duration_s: float = declared("simulated time of sim.steady=window, rounded down to "

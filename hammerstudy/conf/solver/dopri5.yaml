@@ -12,6 +12,7 @@ orbit_tolerance: 1.0e-3  # residual of a converged orbit (scaled norm; the map's
 max_settle_s: 8.0        # transient + shooting before falling back to a measured window
 mean_tolerance: 0.1      # non-periodic rows: measured until every 95 % half-width <= 10 % of its mean
 max_measure_s: 2.0       # ... or until this much stationary motion is measured (a Sobol study's noise share stays < 1 %: docs/model.md)
+lyapunov: true           # tell chaos from a torus by the largest Lyapunov exponent; false: label such motions aperiodic
 spin_up_s: 0.3           # crank-speed ramp of the spin_up start
 duration_s: 2.0          # steady=window: simulated time, rounded down to whole revolutions
 measure_s: 0.5           # steady=window, and the fallback window: metrics over this span
