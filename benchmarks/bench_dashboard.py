@@ -19,6 +19,7 @@ store) of each, and the CPU time the dashboard and the browser took meanwhile.
 
     python benchmarks/bench_dashboard.py open --source outputs/studies/<a sobol study>
     python benchmarks/bench_dashboard.py poll --rounds 4
+    python benchmarks/bench_dashboard.py --smoke     # seconds: a 20-row store, no browser
 """
 
 from __future__ import annotations
@@ -172,6 +173,59 @@ def bench_open(args) -> None:
         shutil.rmtree(base, ignore_errors=True)
 
 
+# --------------------------------------------------------------------------- smoke
+
+#: ``--smoke``: the provenance of its synthetic store (a Sobol' study of 4 samples).
+SMOKE_CONFIG = """\
+tool: {speed_bpm: 1830.0}
+study: {kind: sobol, design: design_sensitivity, name: '', 'n': 4, second_order: false,
+        levels: 3, trajectories: 16, seed: 1, n_jobs: 2, num_resamples: 100,
+        conf_level: 0.95, impute: none, store_dir: outputs/studies, progress: false,
+        executor: loky, dask_address: '', trials: 0, optuna_storage: ''}
+"""
+SMOKE_ENDPOINTS = ("/api/stores", "/api/overview?store=studies/smoke",
+                   "/api/rows?store=studies/smoke", "/api/analysis?store=studies/smoke")
+
+
+def bench_smoke(args) -> None:
+    """``--smoke``: 10 synthetic rows (:func:`~hammerstudy.study.store.record_from_result`
+    of stand-in results) copied twice by :func:`make_big_store` into a temporary
+    directory, the dashboard over it as its own process, and its study's endpoints
+    asked once each over HTTP, without a browser: seconds, to check that the script's
+    store copy and dashboard process still run (the figures mean little)."""
+    import json
+    import urllib.request
+    from types import SimpleNamespace
+
+    from hammerstudy.study.store import RunStore, record_from_result
+
+    base = Path(tempfile.mkdtemp(prefix="bench-dashboard-smoke-"))
+    try:
+        records = []
+        for i in range(10):
+            config = {"tool": {"speed_bpm": 1300.0 + 10 * i}, "hav": {"kind": "none"}}
+            result = SimpleNamespace(info={"config": config}, regime="working",
+                                     orbit="periodic", wall_time_s=0.1, stats={},
+                                     metrics={"handle_acc_hw_rms_m_s2": 5.0 + i})
+            records.append(record_from_result(result, study_id="source", sample_index=i,
+                                              overrides=[f"tool.speed_bpm={1300 + 10 * i}"]))
+        RunStore(base / "source", config_yaml=SMOKE_CONFIG).write_part(records)
+        rows = make_big_store(base / "source", base / "studies" / "smoke", 2, collected=False)
+        process, url = _dashboard(base)
+        timings = []
+        try:
+            for endpoint in SMOKE_ENDPOINTS:
+                start = time.perf_counter()
+                with urllib.request.urlopen(url.rstrip("/") + endpoint, timeout=120) as answer:
+                    json.load(answer)
+                timings.append([endpoint, f"{time.perf_counter() - start:.3f}"])
+        finally:
+            _stop(process)
+        table([f"dashboard endpoint, {rows} rows (--smoke, no browser)", "s"], timings)
+    finally:
+        shutil.rmtree(base, ignore_errors=True)
+
+
 # --------------------------------------------------------------------------- poll
 
 
@@ -297,7 +351,10 @@ def bench_poll(args) -> None:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    sub = parser.add_subparsers(dest="what", required=True)
+    parser.add_argument("--smoke", action="store_true",
+                        help="a 20-row store and the dashboard's endpoints over HTTP, no "
+                             "browser: seconds, to check that the script runs")
+    sub = parser.add_subparsers(dest="what")
     p = sub.add_parser("open")
     p.add_argument("--source", required=True, help="a Sobol' study's store to copy")
     p.add_argument("--copies", type=int, default=256)
@@ -311,9 +368,12 @@ def main() -> None:
     p.add_argument("--warm", type=float, default=WARM_S,
                    help=f"seconds after which the CPU is what polling takes (default {WARM_S:.0f})")
     args = parser.parse_args()
+    if not args.smoke and args.what is None:
+        parser.error("say what to measure: open or poll (or --smoke)")
     for line in machine_lines():
         print(line)
-    {"open": bench_open, "poll": bench_poll}[args.what](args)
+    {"open": bench_open, "poll": bench_poll, None: bench_smoke}[
+        None if args.smoke else args.what](args)
     print(f"load average (1, 5, 15 min) at end: {load_average()}")
 
 

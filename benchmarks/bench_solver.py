@@ -592,7 +592,9 @@ def main() -> None:
     # -------------------------------------------------------------- what bounds the calls
     c = ours["counters"]
     revs = problem.total
-    stepping_s, stepping_counters = problem.integrate(sampled=False)
+    stepping_s, stepping_counters = min(  # one run is ~10 ms: the least of three
+        (problem.integrate(sampled=False) for _ in range(1 if args.smoke else 3)),
+        key=lambda run: run[0])
     lifted_s, lifted = problem.integrate(sampled=False, max_step_s=1.0)
     tighter_s, tighter = problem.integrate(sampled=False, rtol=rtol / 10)
     # from the section where the window's measurement starts, on the settled motion
