@@ -296,3 +296,23 @@ def test_without_the_lyapunov_estimate_a_motion_without_a_period_is_aperiodic():
     assert not untold.orbit_borderline
     assert "chaos or a torus not told apart" in untold.orbit_evidence
     assert "no Lyapunov estimate" in untold.info["note"]
+
+
+def test_aperiodic_is_only_a_stationary_motion_without_a_stable_period():
+    """The two sides of ``aperiodic``'s conditions with ``sim.lyapunov=false``: a motion
+    with a stable period stays ``periodic`` (the setting never reaches the orbit's
+    search: the same metrics, evidence and stage counts bit for bit), and a motion still
+    settling when ``sim.max_settle_s`` runs out stays ``not_converged`` (not stationary,
+    so not a verdict on its attractor; the leaking chamber of
+    test_a_settle_budget_that_runs_out_is_measured_as_not_converged)."""
+    told, untold = hs.simulate([]), hs.simulate(["sim.lyapunov=false"])
+    assert (told.orbit, untold.orbit) == ("periodic", "periodic")
+    assert untold.period_revs == told.period_revs
+    for key, value in told.metrics.items():
+        assert untold.metrics[key] == value or (math.isnan(value) and
+                                                 math.isnan(untold.metrics[key])), key
+    assert (untold.orbit_evidence, untold.stats) == (told.orbit_evidence, told.stats)
+    settling = hs.simulate(["sim.transient_s=0.05", "sim.max_settle_s=0.05",
+                            "tool.leak_area_m2=3e-7", "sim.lyapunov=false"])
+    assert settling.orbit == "not_converged"
+    assert settling.info["note"].startswith("still settling after sim.max_settle_s")

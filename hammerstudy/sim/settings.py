@@ -52,9 +52,7 @@ class SimulationSettings:
         "longest stationary span a non-periodic motion is measured over", unit="s",
         low=0.0, high=600.0, open_low=True)
     lyapunov: bool = declared(
-        "estimate the largest Lyapunov exponent of a motion without a stable period, "
-        "which tells chaos (chaotic) from a torus (quasi_periodic); false: such a motion "
-        "is labelled aperiodic (for a study that does not need the split)")
+        "tell chaos from a torus by the largest Lyapunov exponent (false: aperiodic)")
     spin_up_s: float = declared("crank-speed ramp of the spin_up start", unit="s",
                                 low=0.0, high=10.0, open_low=True)
     duration_s: float = declared("simulated time of sim.steady=window, rounded down to "
