@@ -12,7 +12,8 @@ synthetic series:
 
 1. ``--points`` seeded random points of ``design_sensitivity``
    (:func:`hammerstudy.study.robustness.random_rows`) run at the defaults; the rows
-   whose orbit is ``chaotic`` or ``quasi_periodic`` are kept;
+   whose orbit is ``chaotic``, ``quasi_periodic`` or ``aperiodic`` (the study file sets
+   ``sim.lyapunov=false``) are kept;
 2. each kept row runs again with ``sim.max_measure_s`` ``--factor`` times the default
    and ``sim.mean_tolerance`` so small that it measures the whole span (the same start
    and transient, so the same motion);
@@ -94,7 +95,7 @@ def main() -> None:
     t0 = time.perf_counter()
     first = Parallel(n_jobs=args.jobs)(delayed(run_point)(p) for p in points)
     kept = [(p, r) for p, r in zip(points, first, strict=True)
-            if r.get("orbit") in ("chaotic", "quasi_periodic")]
+            if r.get("orbit") in ("chaotic", "quasi_periodic", "aperiodic")]
     longer = f"sim.max_measure_s={case.settings.max_measure_s * args.factor:g}"
     second = Parallel(n_jobs=args.jobs)(
         delayed(run_point)([*p, longer, "sim.mean_tolerance=1e-6"]) for p, _ in kept)

@@ -6,7 +6,8 @@
     python benchmarks/bench_rows.py --smoke       # seconds: 2 points, this checkout twice
 
 A seeded uniform sample of ``studies/design_sensitivity.yaml`` (the Chapter-4 space, the
-thesis's leak-free chamber) is run by this checkout and by the baseline revision (a
+thesis's leak-free chamber; each version with its own study file's ``overrides``, as
+its study would run the rows) is run by this checkout and by the baseline revision (a
 temporary ``git worktree``; default: main before issue 23's work), each point in a fresh
 call of ``simulate_case`` on ``--jobs`` worker processes, the two versions interleaved
 point by point so that the machine's load falls on both alike. In each worker the
@@ -77,8 +78,18 @@ def timed(self, y0, record, stage, revolutions, model=None):
     finally:
         kernel[stage] = kernel.get(stage, 0.0) + time.perf_counter() - start
 integrate.Integrator._integrate = timed
-case = hs.default_case(json.loads(sys.argv[1]))
-hs.simulate_case(case)  # compile (or load the cache) before anything is timed
+try:  # the study file's own overrides, as this version's study runs its rows
+    from hammerstudy.app.compose import config_dirs
+    from hammerstudy.study.study_file import load_study_file
+    study = list(load_study_file("design_sensitivity", config_dirs()).overrides)
+except Exception:
+    study = []
+case = hs.default_case([*study, *json.loads(sys.argv[1])])
+try:  # compile (or load the cache) before anything is timed
+    hs.simulate_case(case)
+except Exception:  # a first call that compiles on a loaded machine may hit sim.max_wall_s
+    pass
+print(json.dumps(study), flush=True)
 outputs = json.loads(sys.argv[2])
 for line in sys.stdin:
     values = json.loads(line)
@@ -125,6 +136,9 @@ def run_points(paths: dict[str, Path], overrides: dict[str, list[str]], points: 
     out: dict[str, list] = {name: [None] * len(points) for name in paths}
     workers = {name: [_worker(path, overrides[name]) for _ in range(jobs)]
                for name, path in paths.items()}
+    for name, group in workers.items():  # each worker's first line: its study overrides
+        study = {line for line in (worker.stdout.readline() for worker in group)}
+        print(f"{name}: the study file's overrides {' '.join(json.loads(study.pop())) or 'none'}")
     try:
         for start in range(0, len(points), jobs):
             chunk = list(enumerate(points[start:start + jobs], start))

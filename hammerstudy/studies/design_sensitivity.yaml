@@ -14,7 +14,13 @@ outputs:
   - handle_acc_rms_m_s2
   - bit_acc_rms_m_s2
   - p_uc_max_pa
-overrides: []
+# The rows are measured as the study needs them (issue 23): its sensitivity indices do
+# not ask whether a motion without a period is chaos or a torus (no Lyapunov estimate:
+# such rows are `aperiodic`), and sampling at 25 kHz moves the outputs by <= 0.1 %
+# against 100 kHz (benchmarks/README.md, bench_rows.py) at 0.6 times a long run's cost.
+overrides:
+  - sim.lyapunov=false
+  - sim.sample_rate_hz=50000
 factors:
   tool.orifice_diameter_m: {relative: [0.6, 1.5]}                # Table 4.6
   tool.mass_body_kg: {relative: [0.75, 1.25]}                    # Table 4.7
