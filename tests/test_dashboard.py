@@ -17,6 +17,7 @@ import pandas as pd
 import pytest
 
 from hammerstudy.app import dashboard
+from hammerstudy.kinds import planned_rows
 from hammerstudy.report.live import rows_page
 from hammerstudy.study import watch
 from hammerstudy.study.store import RunStore, record_failure, record_from_result
@@ -268,11 +269,12 @@ def _snapshot(root: Path, config_yaml: str | None = CONFIG_YAML):
 
 def test_the_plan_of_a_sobol_study_is_its_design_size(tmp_path):
     snapshot = _snapshot(tmp_path / "s")
-    plan = study_plan(snapshot.config)
+    plan = study_plan(snapshot.config, planned_rows)
     assert plan.kind == "sobol" and len(plan.factors) == 9
     assert plan.planned == 4 * (9 + 2) and plan.block == 11  # N (k + 2), Saltelli
     assert plan.description.startswith("Design parameters of Chapter 4")
-    missing = study_plan({"study": {"kind": "sobol", "design": "no_such_study_file"}})
+    missing = study_plan({"study": {"kind": "sobol", "design": "no_such_study_file"}},
+                         planned_rows)
     assert missing.planned is None and "no_such_study_file" in missing.note
     assert study_plan({}).kind == "" and study_plan({}).planned is None
 
@@ -309,7 +311,7 @@ def test_the_rows_table_filters_sorts_and_pages(tmp_path):
     RunStore(root).write_part([record_failure({"tool": {"speed_bpm": 9.0}}, study_id="s",
                                               sample_index=60, error="boom")])
     snapshot = LiveStore(root).snapshot()
-    plan = study_plan(snapshot.config)
+    plan = study_plan(snapshot.config, planned_rows)
     page = rows_page(snapshot, plan, sort="handle_acc_hw_rms_m_s2", descending=True, page=0,
                      size=25)
     assert page["of"] == 61 and page["pages"] == 3
@@ -334,7 +336,7 @@ def test_borderline_rows_are_counted_when_the_column_exists(tmp_path):
         records.append(record_from_result(result, study_id="s", sample_index=i))
     store.write_part(records)
     snapshot = LiveStore(store.root).snapshot()
-    plan = study_plan(snapshot.config)
+    plan = study_plan(snapshot.config, planned_rows)
     progress = study_progress(snapshot, None, now=time.time())
     shown = overview("s", "study", snapshot, plan, progress)
     assert shown["borderline"]["rows"] == 2

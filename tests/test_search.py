@@ -313,6 +313,39 @@ def test_reconcile_takes_only_this_stores_trials_in_a_shared_storage(tmp_path):
     assert all(t.state == optuna.trial.TrialState.FAIL for t in study.trials)
 
 
+def test_a_trial_finishing_between_the_reads_is_counted_once(tmp_path):
+    """The budget a round may still ask is counted from one read of the study: another
+    machine tells its trial without the study's lock, so a trial running at a first read
+    and complete at a second would be counted in neither, and a ninth trial asked for a
+    budget of 8 (the PostgreSQL test saw it). Here the other machine's tell comes right
+    after every read."""
+    import optuna
+
+    from hammerstudy.study.search import _trials_taken
+
+    url = f"sqlite:///{tmp_path}/shared.db"
+    study = _optuna_study(url, "s")
+    done = study.ask()
+    study.tell(done, [1.0, 1.0])
+    ours, theirs = study.ask(), study.ask()
+    other_machine = _optuna_study(url, "s")
+
+    class TellsBetweenReads:
+        """The study as this machine reads it, the other machine's tell after a read."""
+
+        def get_trials(self, **kwargs):
+            trials = study.get_trials(**kwargs)
+            if other_machine.trials[theirs.number].state == optuna.trial.TrialState.RUNNING:
+                other_machine.tell(theirs.number, [2.0, 2.0])
+            return trials
+
+    finished, running = _trials_taken(TellsBetweenReads())
+    assert finished + running == 3  # every trial once: 1 + 2 before the tell, or 2 + 1
+    assert (finished, running) == (1, 2)
+    assert _trials_taken(study) == (2, 1)
+    assert ours.number not in {done.number, theirs.number}
+
+
 @pytest.mark.slow
 def test_a_lost_nominal_trial_is_queued_again(tmp_path):
     """A first batch killed before any row was stored, on another host and by a version
@@ -398,23 +431,29 @@ def test_two_stores_sharing_a_study_stop_at_its_budget(tmp_path):
 
 @pytest.mark.slow
 def test_a_qmc_search_extended_continues_its_sequence(tmp_path):
-    """QMC keeps its place in its sequence in the study: 4 trials, then study.trials=8,
-    proposes exactly what a straight 8-trial run proposes."""
+    """QMC keeps its place in its sequence in the study: 2 trials, then study.trials=4,
+    proposes exactly what a straight 4-trial run proposes (rounds of 2: the resumed
+    run's round is a round of the sequence's own; one worker, short windows: only the
+    proposals are compared)."""
     import optuna
 
     design = tmp_path / "qmc.yaml"
-    design.write_text(SEARCH_FILE.replace("sampler: nsga2", "sampler: qmc"))
+    design.write_text(SEARCH_FILE.replace("sampler: nsga2", "sampler: qmc")
+                      .replace("trials: 8", "trials: 4").replace("batch: 4", "batch: 2")
+                      .replace("sim.duration_s=0.5, sim.measure_s=0.2",
+                               "sim.duration_s=0.3, sim.measure_s=0.1"))
 
     def params(store, *extra):
         args = ["study=optimize", f"study.design={design}", f"study.store_dir={store}",
-                "study.name=q", "study.progress=false", f"hydra.run.dir={store}-run", *extra]
+                "study.name=q", "study.progress=false", "study.n_jobs=1",
+                f"hydra.run.dir={store}-run", *extra]
         done = _hammerstudy(args, tmp_path)
         assert done.returncode == 0, done.stderr
         study = optuna.load_study(study_name="q", storage=f"sqlite:///{store}/q/optuna.db")
         return [t.params for t in study.trials]
 
-    params(tmp_path / "resumed", "study.trials=4")
-    resumed = params(tmp_path / "resumed", "study.trials=8")
+    params(tmp_path / "resumed", "study.trials=2")
+    resumed = params(tmp_path / "resumed", "study.trials=4")
     straight = params(tmp_path / "straight")
-    assert len(resumed) == len(straight) == 8
+    assert len(resumed) == len(straight) == 4
     assert resumed == straight

@@ -72,7 +72,7 @@ def _simulate_case(overrides: tuple[str, ...]) -> dict:
 def chapter4_spec() -> Chapter4Spec:
     """``studies/chapter4.yaml``: the Chapter-4 cases as configuration changes."""
     text = resources.files("hammerstudy.studies").joinpath("chapter4.yaml").read_text()
-    return Chapter4Spec.from_mapping(yaml.safe_load(text), "hammerstudy/studies/chapter4.yaml")
+    return Chapter4Spec.from_mapping(yaml.safe_load(text), "studies/chapter4.yaml")
 
 
 #: The overrides a Chapter-4 comparison accepts: how it is solved, and the seal leak.
@@ -247,10 +247,11 @@ _NOT_REPORT_KEYS = {"hydra": "a report is not a Hydra job: choose its directory 
 
 def check_overrides(overrides: list[str], command: str) -> None:
     """Every override of a report, checked before any run the way the main app checks
-    its command line (:func:`hammerstudy.app.errors.precheck`: composed and converted
+    its command line (:func:`hammerstudy.app.precheck.precheck`: composed and converted
     into the model's dataclasses): one-line ValueErrors naming the key and what is
     allowed."""
-    from .errors import one_line, precheck, split_sweeps
+    from .errors import one_line, split_sweeps
+    from .precheck import precheck
 
     for item in overrides:
         key = item.lstrip("+~").partition("=")[0]

@@ -151,6 +151,8 @@ def _truncation(revolutions: _Columns | list[dict[str, float]],
     """Where the stationary part of the per-revolution series begins, and whether it
     has been reached (every tested series stationary after its MSER truncation)."""
     drop, stationary = warm_up, True
+    if len(revolutions) <= warm_up:  # the W_h filter has not settled yet: nothing to judge
+        return warm_up, False
     for key in STATIONARITY_KEYS:
         series = (revolutions.columns[key] if isinstance(revolutions, _Columns) else
                   np.array([r[key] for r in revolutions]))[warm_up:]
