@@ -16,8 +16,11 @@ outputs:
   - p_uc_max_pa
 # The rows are measured as the study needs them (issue 23): its sensitivity indices do
 # not ask whether a motion without a period is chaos or a torus (no Lyapunov estimate:
-# such rows are `aperiodic`), and sampling at 25 kHz moves the outputs by <= 0.1 %
-# against 100 kHz (benchmarks/README.md, bench_rows.py) at 0.6 times a long run's cost.
+# such rows are `aperiodic`), and at 50 kHz the periodic rows of a seeded sample agree
+# between sim.rtol 1e-5 and 1e-8 within 0.024 % (0.020 % at the default 100 kHz; at
+# 25 kHz the sampled cutting-force peak moves by 0.36 %), at two thirds of the cost of
+# a sampled revolution (at 100 kHz the dense sampling is 66 % of it; bench_solver.py).
+# Measured: benchmarks/README.md, "Issue 23".
 overrides:
   - sim.lyapunov=false
   - sim.sample_rate_hz=50000

@@ -65,7 +65,7 @@ STATIONARITY_KEYS = ("handle_hw_ms", "p_max", "cut_max", "blows")
 #: 20 for the stationarity test). A chaotic motion stays correlated over many
 #: revolutions, and over 40 the intervals of the rows of a design covered a 10 times
 #: longer run's mean for 86-89 % of (row, metric) pairs, against 94 % expected; over
-#: 48 with the lag-1 correction, 96 % (docs/model.md, "Measuring a motion").
+#: 48 with the lag-1 correction, 94.9 % (docs/model.md, "Measuring a motion").
 MIN_MEASURED_REVOLUTIONS = 48
 #: The Lyapunov estimate: intervals (revolutions) followed, of which the first are
 #: dropped while the separation turns into the leading direction.
