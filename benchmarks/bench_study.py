@@ -62,22 +62,26 @@ def smoke(extra: list[str]) -> None:
     """One 8-run study (N = 2 of the 2 factors of speed_orifice_grid) on 1 worker in a
     temporary store, without its report (its plots take longer than the runs), printed
     as a table: that the script's path through the study runs, in seconds."""
-    from hammerstudy.app import studies
+    from hammerstudy.kinds.sobol import Sobol
 
     with tempfile.TemporaryDirectory(prefix="bench-study-") as tmp:
-        write_report, studies.write_design_report = studies.write_design_report, _no_report
+        write_report, Sobol.report = Sobol.report, _no_report
         try:
             wall, rows, failed = timed_study(2, 1, "smoke", ["study.progress=false", *extra],
                                              Path(tmp), design="speed_orifice_grid")
         finally:
-            studies.write_design_report = write_report
+            Sobol.report = write_report
     _common.table(["study", "runs", "failed", "workers", "wall s", "runs/s"],
                   [["sobol N=2 of speed_orifice_grid (--smoke, no report)", str(rows),
                     str(failed), "1", f"{wall:.1f}", f"{rows / wall:.1f}"]])
 
 
-def _no_report(run) -> None:
-    """``--smoke``: the study's report is not written."""
+def _no_report(self, run) -> Path:
+    """``--smoke``: in place of the study's report (``Sobol.report``), a one-line page
+    (the app appends the study's inputs to whatever page the kind returns)."""
+    page = Path(run.root) / "report.md"
+    page.write_text("# Smoke run of bench_study.py: no report\n")
+    return page
 
 
 def main() -> None:

@@ -62,10 +62,15 @@ def test_the_chamber_invariants_are_the_air_mass_and_the_adiabat():
 
 def test_the_leak_drift_rates_are_what_a_small_leak_does_to_the_trapped_air():
     """A leak-free member with 3 % less air than the selected one (where the drift is
-    far from its balance): one period with a real leak of 5e-10 m² (rtol 1e-9) changes
-    ln m and ln K by the leak area times the period's mean of the rates on the leak-free
-    orbit, to first order: within 1 % (2.1 % at 2e-9 m²: the rest is of second order in
-    the leak, as at the selected member, where the first-order change vanishes)."""
+    far from its balance): one period with a real leak of area ``a`` (rtol 1e-9) changes
+    ln m and ln K by ``a`` times the period's mean of the rates on the leak-free orbit,
+    to first order. The rest is of second order in the leak (as at the selected member,
+    where the first-order change vanishes), and its size depends on the member: ln K's
+    change at 5e-10 m² was 0.5 % from the prediction for one member and 1.07 % for one
+    0.007 % of trapped air away. So the first-order coefficient is taken from two leaks,
+    5e-10 and 2.5e-10 m², by Richardson extrapolation (``2 c(a/2) - c(a)`` of the change
+    per area ``c``), which removes the second-order rest: within 0.5 % of the rates'
+    (0.2-0.3 % for both members)."""
     from hammerstudy.sim.sealed import _Selector
 
     member = _run(*SLOW, "sim.rtol=1e-9", "sim.orbit_tolerance=1e-7")
@@ -82,16 +87,20 @@ def test_the_leak_drift_rates_are_what_a_small_leak_does_to_the_trapped_air():
     n = k * free_integrator.per_rev
     rates = leak_drift(record.states[:, :n], record.aux[A.CHAMBER_LENGTH, :n], p)
     area = 5e-10
-    predicted = area * rates.mean(axis=1) * k * free_integrator.revolution_s
-    leaky_integrator, _ = _integrator(
-        hs.default_case([*SLOW, f"tool.leak_area_m2={area}", "sim.rtol=1e-9"]))
-    change = chamber_invariants(leaky_integrator.advance(y0, k, "check"), p) - \
-        chamber_invariants(y0, p)
+    predicted_per_area = rates.mean(axis=1) * k * free_integrator.revolution_s
+
+    def change_per_area(leak_area_m2: float) -> np.ndarray:
+        leaky_integrator, _ = _integrator(hs.default_case(
+            [*SLOW, f"tool.leak_area_m2={leak_area_m2}", "sim.rtol=1e-9"]))
+        return (chamber_invariants(leaky_integrator.advance(y0, k, "check"), p) -
+                chamber_invariants(y0, p)) / leak_area_m2
+
     free_change = chamber_invariants(free_integrator.advance(y0, k, "check"), p) - \
         chamber_invariants(y0, p)
-    assert np.abs(free_change).max() < 0.01 * np.abs(predicted).max()  # conserved
-    assert abs(predicted[0]) > 1e-6  # far from the balance
-    assert change == pytest.approx(predicted, rel=0.01)
+    assert np.abs(free_change).max() < 0.01 * area * np.abs(predicted_per_area).max()
+    assert abs(area * predicted_per_area[0]) > 1e-6  # far from the balance
+    first_order = 2.0 * change_per_area(0.5 * area) - change_per_area(area)
+    assert first_order == pytest.approx(predicted_per_area, rel=0.005)
 
 
 def test_outflow_keeps_the_adiabat_and_inflow_brings_the_atmosphere():
