@@ -6,12 +6,12 @@ against a threshold: the largest Floquet modulus against 1 (``periodic`` or
 (``periodic`` or ``not_converged``), the largest Lyapunov exponent against its
 threshold (``chaotic`` or ``quasi_periodic``), the leak balance of a sealed, leak-free
 chamber (``neutral``); ``aperiodic`` (no Lyapunov estimate) rests on the search alone:
-no stable period, the closest repeat no longer improving. Each statistic is an estimate with an error, and a label whose
-statistic lies within its own error of the threshold is **borderline**: another
-tolerance or a longer run may give the other label, while the metrics agree within
-their intervals (``docs/model.md#labels-and-their-evidence``). :func:`orbit_evidence`
-says which statistic decided, its value and error, the threshold, and whether the row
-is borderline.
+no stable period, the closest repeat no longer improving. Each statistic is an estimate
+with an error, and a label whose statistic lies within its own error of the threshold
+is **borderline**: another tolerance or a longer run may give the other label, while
+the metrics agree within their intervals (``docs/model.md#labels-and-their-evidence``).
+:func:`orbit_evidence` says which statistic decided, its value and error, the
+threshold, and whether the row is borderline.
 """
 
 from __future__ import annotations

@@ -139,7 +139,8 @@ def log_growths(
     count = _require_integer(n_intervals, "n_intervals", 1)
     growths = np.empty(count)
     for k, growth in zip(range(count), _growths(advance, state, perturbation=perturbation,
-                                                scale=scale, direction=direction)):
+                                                scale=scale, direction=direction),
+                           strict=False):  # the growths go on: the first ``count``
         growths[k] = growth
     return growths
 
