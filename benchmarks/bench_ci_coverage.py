@@ -2,7 +2,7 @@
 
     python benchmarks/bench_ci_coverage.py                 # 160 points of design_sensitivity
     python benchmarks/bench_ci_coverage.py --points 400 --factor 10
-    python benchmarks/bench_ci_coverage.py --smoke         # seconds: 6 points, 2x longer
+    python benchmarks/bench_ci_coverage.py --smoke         # seconds: 4 points, 2x longer
 
 A motion without a stable period is measured as long-run means with 95 % confidence
 half-widths (``<metric>_ci95``, batch means; docs/model.md, "Measuring a motion"). If
@@ -12,7 +12,8 @@ synthetic series:
 
 1. ``--points`` seeded random points of ``design_sensitivity``
    (:func:`hammerstudy.study.robustness.random_rows`) run at the defaults; the rows
-   whose orbit is ``chaotic`` or ``quasi_periodic`` are kept;
+   whose orbit is ``chaotic``, ``quasi_periodic`` or ``aperiodic`` (the study file sets
+   ``sim.lyapunov=false``) are kept;
 2. each kept row runs again with ``sim.max_measure_s`` ``--factor`` times the default
    and ``sim.mean_tolerance`` so small that it measures the whole span (the same start
    and transient, so the same motion);
@@ -73,10 +74,11 @@ def main() -> None:
                         help="how many times longer the reference run measures")
     parser.add_argument("--seed", type=int, default=22)
     parser.add_argument("--jobs", type=int, default=2)
-    parser.add_argument("--smoke", action="store_true", help="6 points, factor 2")
+    parser.add_argument("--smoke", action="store_true",
+                        help="4 points, factor 2, in this process (no workers): seconds")
     args = parser.parse_args()
     if args.smoke:
-        args.points, args.factor = 6, 2.0
+        args.points, args.factor, args.jobs = 4, 2.0, 1
 
     from joblib import Parallel, delayed
 
@@ -93,7 +95,7 @@ def main() -> None:
     t0 = time.perf_counter()
     first = Parallel(n_jobs=args.jobs)(delayed(run_point)(p) for p in points)
     kept = [(p, r) for p, r in zip(points, first, strict=True)
-            if r.get("orbit") in ("chaotic", "quasi_periodic")]
+            if r.get("orbit") in ("chaotic", "quasi_periodic", "aperiodic")]
     longer = f"sim.max_measure_s={case.settings.max_measure_s * args.factor:g}"
     second = Parallel(n_jobs=args.jobs)(
         delayed(run_point)([*p, longer, "sim.mean_tolerance=1e-6"]) for p, _ in kept)

@@ -14,7 +14,16 @@ outputs:
   - handle_acc_rms_m_s2
   - bit_acc_rms_m_s2
   - p_uc_max_pa
-overrides: []
+# The rows are measured as the study needs them (issue 23): its sensitivity indices do
+# not ask whether a motion without a period is chaos or a torus (no Lyapunov estimate:
+# such rows are `aperiodic`), and at 50 kHz the periodic rows of a seeded sample agree
+# between sim.rtol 1e-5 and 1e-8 within 0.024 % (0.020 % at the default 100 kHz; at
+# 25 kHz the sampled cutting-force peak moves by 0.36 %), at two thirds of the cost of
+# a sampled revolution (at 100 kHz the dense sampling is 66 % of it; bench_solver.py).
+# Measured: benchmarks/README.md, "Issue 23".
+overrides:
+  - sim.lyapunov=false
+  - sim.sample_rate_hz=50000
 factors:
   tool.orifice_diameter_m: {relative: [0.6, 1.5]}                # Table 4.6
   tool.mass_body_kg: {relative: [0.75, 1.25]}                    # Table 4.7

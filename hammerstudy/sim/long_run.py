@@ -5,8 +5,8 @@ settling when ``sim.max_settle_s`` ran out), a window of fixed length would give
 number that moves with the window and the solver tolerance. :func:`measure_long_run`
 instead (``docs/model.md#measuring-a-motion``):
 
-1. integrates one revolution at a time, reducing each to its values
-   (:func:`hammerstudy.sim.revolutions.revolution_values`), the W_h filter running
+1. integrates in stretches of revolutions, reducing each revolution to its values
+   (:func:`hammerstudy.sim.revolutions.revolution_table`), the W_h filter running
    across the revolutions;
 2. **stationarity first**: every :data:`CHECK_REVOLUTIONS` revolutions, MSER
    truncation (:func:`hammerstudy.metrics.stationarity.mser_truncation`) of the
@@ -42,25 +42,31 @@ from .revolutions import (
     STOPPING_METRICS,
     MeasureContext,
     handle_acceleration,
-    revolution_values,
-    split_revolutions,
+    revolution_table,
     summarise,
 )
 from .settings import DETECTION_WINDOW, SimulationSettings
 from .shooting import detect_period
 
-__all__ = ["LongRun", "measure_long_run", "perturbation_of",
+__all__ = ["LongRun", "measure_long_run", "perturbation_of", "lyapunov_decided",
            "CHECK_REVOLUTIONS", "MIN_MEASURED_REVOLUTIONS"]
 
-#: Stationarity, the stopping rule and a period are checked every this many revolutions.
-CHECK_REVOLUTIONS = 16
+#: Stationarity, the stopping rule and a period are checked every this many revolutions
+#: (from the first revolution at which a mean can be taken: the W_h warm-up and
+#: MIN_MEASURED_REVOLUTIONS), each stretch one integration; the last stretch is the
+#: run's series.
+CHECK_REVOLUTIONS = 8
 #: MSER batch size [revolutions]: MSER-2, so that a stationary series is recognised
 #: after 40 revolutions (MSER-5 would need 100).
 MSER_BATCH = 2
 #: Per-revolution values whose stationarity is tested.
 STATIONARITY_KEYS = ("handle_hw_ms", "p_max", "cut_max", "blows")
-#: Fewest revolutions a long-run mean is taken over (20 batches of 2).
-MIN_MEASURED_REVOLUTIONS = 40
+#: Fewest revolutions a long-run mean is taken over (24 MSER batches of 2; at least
+#: 20 for the stationarity test). A chaotic motion stays correlated over many
+#: revolutions, and over 40 the intervals of the rows of a design covered a 10 times
+#: longer run's mean for 86-89 % of (row, metric) pairs, against 94 % expected; over
+#: 48 with the lag-1 correction, 94.9 % (docs/model.md, "Measuring a motion").
+MIN_MEASURED_REVOLUTIONS = 48
 #: The Lyapunov estimate: intervals (revolutions) followed, of which the first are
 #: dropped while the separation turns into the leading direction.
 LYAPUNOV_INTERVALS = 40
@@ -74,6 +80,12 @@ PERTURBATION_PER_RTOL = 300.0
 PERTURBATION_BOUNDS = (1e-3, 1e-2)
 #: An exponent counts as non-zero beyond its half-width plus this, per revolution.
 LYAPUNOV_TOLERANCE_PER_REV = 0.01
+#: The estimate stops early (from LYAPUNOV_DISCARD + 21 intervals on, every 4) once its
+#: exponent lies this many half-widths from each of its decision boundaries: a label
+#: within one is borderline (hammerstudy.sim.evidence.LYAPUNOV_MARGIN), and the rest of
+#: the intervals would move the mean by about a quarter of a half-width, so a label
+#: decided this clearly keeps its meaning.
+LYAPUNOV_DECIDED_HALF_WIDTHS = 2.0
 #: Sections whose repeat distance is within this many orbit tolerances have a period.
 PERIOD_FOUND_FACTOR = 3.0
 
@@ -81,8 +93,8 @@ PERIOD_FOUND_FACTOR = 3.0
 @dataclass
 class LongRun:
     """A measured non-periodic motion: its metrics (with ``_ci95`` half-widths), its last
-    :data:`CHECK_REVOLUTIONS` revolutions as one record (the run's series), and how it
-    was measured."""
+    stretch of :data:`CHECK_REVOLUTIONS` revolutions as one record (the run's series),
+    and how it was measured."""
 
     metrics: dict[str, float]
     record: Record
@@ -114,14 +126,36 @@ def perturbation_of(settings: SimulationSettings) -> float:
     return float(min(max(PERTURBATION_PER_RTOL * settings.rtol, low), high))
 
 
-def _truncation(revolutions: list[dict[str, float]], warm_up: int) -> tuple[int, bool]:
+class _Columns:
+    """Per-revolution values as growing columns (a key an array, a revolution an
+    element), sliced like a list of revolutions."""
+
+    def __init__(self) -> None:
+        self.columns: dict[str, np.ndarray] = {}
+
+    def extend(self, table: dict[str, np.ndarray]) -> None:
+        if not self.columns:
+            self.columns = {k: np.asarray(v, dtype=float) for k, v in table.items()}
+        else:
+            self.columns = {k: np.concatenate([v, table[k]]) for k, v in self.columns.items()}
+
+    def __len__(self) -> int:
+        return next(iter(self.columns.values())).size if self.columns else 0
+
+    def __getitem__(self, span: slice) -> dict[str, np.ndarray]:
+        return {k: v[span] for k, v in self.columns.items()}
+
+
+def _truncation(revolutions: _Columns | list[dict[str, float]],
+                warm_up: int) -> tuple[int, bool]:
     """Where the stationary part of the per-revolution series begins, and whether it
     has been reached (every tested series stationary after its MSER truncation)."""
     drop, stationary = warm_up, True
     if len(revolutions) <= warm_up:  # the W_h filter has not settled yet: nothing to judge
         return warm_up, False
     for key in STATIONARITY_KEYS:
-        series = np.array([r[key] for r in revolutions[warm_up:]])
+        series = (revolutions.columns[key] if isinstance(revolutions, _Columns) else
+                  np.array([r[key] for r in revolutions]))[warm_up:]
         if np.ptp(series) == 0.0:  # a constant (one blow every revolution): no transient
             continue
         drop = max(drop, warm_up + mser_truncation(series, MSER_BATCH))
@@ -149,26 +183,35 @@ def measure_long_run(integrator: Integrator, state: np.ndarray,
     weighting = WeightingFilter(context.sample_rate_hz)
     warm_up = int(math.ceil(FILTER_WARM_UP_S / T - 1e-9))
     measure_revs = max(int(math.ceil(settings.max_measure_s / T - 1e-9)), 1)
-    revolutions: list[dict[str, float]] = []
+    revolutions = _Columns()
     sections = [np.array(state, dtype=float)]
     previous_onset = -math.inf
+    # the checks fall on the first revolution at which a mean can be taken (the warm-up
+    # and the fewest measured revolutions), then every CHECK_REVOLUTIONS: a first,
+    # shorter stretch puts them there, so that no revolution is integrated past the
+    # point where the stopping rule could have stopped
+    first_check = warm_up + MIN_MEASURED_REVOLUTIONS
+    stretch = first_check % CHECK_REVOLUTIONS or CHECK_REVOLUTIONS
     while True:
         # one integration per check: a restart every revolution would add its own noise
-        tail = integrator.sampled(sections[-1], CHECK_REVOLUTIONS, "measurement")
+        piece = integrator.sampled(sections[-1], stretch, "measurement")
         weighted = weighting.apply(
-            handle_acceleration(tail, context.hand)[: CHECK_REVOLUTIONS * per_rev])
-        for i, piece in enumerate(split_revolutions(tail, CHECK_REVOLUTIONS, per_rev)):
-            revolution = revolution_values(piece, weighted[i * per_rev:(i + 1) * per_rev],
-                                           context, previous_onset)
-            previous_onset = revolution.last_onset_s
-            revolutions.append(revolution.values)
-            sections.append(np.ascontiguousarray(piece.states[:, per_rev]))
+            handle_acceleration(piece, context.hand)[: stretch * per_rev])
+        table, previous_onset = revolution_table(piece, stretch, weighted, context,
+                                                 previous_onset)
+        tail = piece
+        revolutions.extend(table)
+        sections.extend(np.ascontiguousarray(piece.states[:, (i + 1) * per_rev])
+                        for i in range(stretch))
+        stretch = CHECK_REVOLUTIONS
         n = len(revolutions)
         if look_for_period:
             found = _period(integrator, np.array(sections), settings)
             if found is not None:
                 return _result(revolutions, sections, tail, context, settings, integrator,
                                warm_up, n, False, "a period", period_found=found)
+        if n < first_check and n < settle_revs + measure_revs:
+            continue  # no mean can be taken yet
         drop, stationary = _truncation(revolutions, warm_up)
         kept = n - drop
         out_of_time = n >= settle_revs + measure_revs or (stationary
@@ -178,8 +221,9 @@ def measure_long_run(integrator: Integrator, state: np.ndarray,
             if _precise_enough(metrics, settings.mean_tolerance):
                 return _result(revolutions, sections, tail, context, settings, integrator,
                                drop, n, True, "sim.mean_tolerance")
-        if out_of_time:
-            drop = min(drop, max(n - MIN_MEASURED_REVOLUTIONS, 0))
+        if out_of_time:  # the fewest revolutions where MSER would keep fewer, but never
+            # the W_h filter's warm-up
+            drop = min(drop, max(n - MIN_MEASURED_REVOLUTIONS, warm_up))
             return _result(revolutions, sections, tail, context, settings, integrator,
                            drop, n, stationary,
                            "sim.max_measure_s" if stationary else "sim.max_settle_s")
@@ -200,7 +244,7 @@ def _result(revolutions, sections, tail, context, settings, integrator, drop, n,
             stationary, stopped_by, period_found=None) -> LongRun:
     metrics = summarise(revolutions[drop:], context, periodic=False)
     lyapunov, motion = None, "not estimated"
-    if period_found is None:
+    if period_found is None and settings.lyapunov:
         lyapunov = _lyapunov(integrator, sections[drop:], settings)
         if lyapunov is not None:
             motion = classify(lyapunov, tolerance_1_s=LYAPUNOV_TOLERANCE_PER_REV
@@ -227,7 +271,21 @@ def _lyapunov(integrator: Integrator, reference: list[np.ndarray],
     def advance(x: np.ndarray, k: int) -> np.ndarray:  # noqa: ARG001 - autonomous map
         return integrator.advance(x, 1, "lyapunov")
 
+    threshold_1_s = LYAPUNOV_TOLERANCE_PER_REV / integrator.revolution_s
     return largest_lyapunov_exponent(
         advance, reference[0], interval_s=integrator.revolution_s, n_intervals=intervals,
         perturbation=perturbation_of(settings), scale=integrator.weights(reference[0]),
-        discard=LYAPUNOV_DISCARD)
+        discard=LYAPUNOV_DISCARD,
+        decided=lambda estimate: lyapunov_decided(estimate, threshold_1_s))
+
+
+def lyapunov_decided(estimate: LyapunovEstimate, threshold_1_s: float) -> bool:
+    """Whether the estimate so far decides its label clearly: the exponent at least
+    :data:`LYAPUNOV_DECIDED_HALF_WIDTHS` half-widths from each boundary of
+    :func:`~hammerstudy.sim.lyapunov.classify` (``± (threshold + half-width)``), twice
+    as far as a borderline label lies (``hammerstudy.sim.evidence``)."""
+    exponent, half = estimate.exponent_1_s, estimate.half_width_1_s
+    if not (math.isfinite(exponent) and math.isfinite(half)):
+        return False
+    margin = LYAPUNOV_DECIDED_HALF_WIDTHS * half
+    return all(abs(exponent - sign * (threshold_1_s + half)) > margin for sign in (1, -1))
