@@ -44,6 +44,7 @@ __all__ = [
     "PROBABILITY_REL_TOLERANCE",
     "category_probabilities",
     "exceedance_ranking",
+    "option_distance",
     "conditional_at_nominal",
     "NOMINAL_BAND",
     "PERMUTATIONS",
@@ -184,14 +185,61 @@ def category_probabilities(labels: Sequence[str], conf_level: float = 0.95) -> p
 
 def exceedance_ranking(sample: UncertainSample, event: np.ndarray, valid: np.ndarray, *,
                        num_permutations: int = PERMUTATIONS, seed: int = 0) -> pd.DataFrame:
-    """Which factors decide the event (e.g. A(8) > 2.5 m/s²): the regional sensitivity
-    of :func:`~hammerstudy.study.given_data.regime_sensitivity` over the rows that ran,
-    the KS distance between each factor's values over the exceeding rows and over the
-    others, with its permutation p-value; a discrete group factor by its option index."""
+    """Which factors decide the event (e.g. A(8) > 2.5 m/s²), over the rows that ran:
+    for each factor the ``distance`` between its values over the exceeding rows and
+    over the others, with its permutation ``p_value`` (``num_permutations``
+    relabellings of the event, seeded), largest distance first. ``test`` says which:
+
+    * ``KS``, for a factor with numbers (a continuous one, or discrete values): the
+      two-sample Kolmogorov-Smirnov distance, the regional sensitivity of
+      :func:`~hammerstudy.study.given_data.regime_sensitivity`;
+    * ``options``, for a config group's options, which have no order: the total
+      variation distance of the two option distributions, ½ Σ |P(o | event) -
+      P(o | not)|. It is the largest KS distance over every order of the options (a
+      KS distance is a difference of the shares of a set of options), so it does not
+      depend on the order the study file lists them in, and equals the KS distance
+      for two options."""
     names = [f.name for f in sample.factors]
-    return regime_sensitivity(sample.matrix(), np.asarray(event, bool), names,
-                              valid=np.asarray(valid, bool),
-                              num_permutations=num_permutations, seed=seed)
+    event, valid = np.asarray(event, bool), np.asarray(valid, bool)
+    table = regime_sensitivity(sample.matrix(), event, names, valid=valid,
+                               num_permutations=num_permutations, seed=seed)
+    table = table.rename(columns={"ks": "distance"})
+    table.insert(1, "test", "KS")
+    for j, factor in enumerate(sample.factors):
+        if factor.is_group:
+            distance, p = option_distance(sample.codes[:, j], len(factor.options), event,
+                                          valid, num_permutations=num_permutations,
+                                          seed=seed + j)
+            table.loc[factor.name, ["distance", "p_value", "test", "cvm"]] = \
+                [distance, p, "options", math.nan]
+            table.loc[factor.name, ["median_behavioural", "median_other"]] = math.nan
+    return table.sort_values("distance", ascending=False, kind="stable",
+                             na_position="last")
+
+
+def option_distance(codes: np.ndarray, options: int, event: np.ndarray, valid: np.ndarray,
+                    *, num_permutations: int = PERMUTATIONS, seed: int = 0
+                    ) -> tuple[float, float]:
+    """The total variation distance between the option shares (``codes``, 0 ..
+    ``options`` - 1) of the event rows and of the other rows that ran, and its
+    permutation p-value: the share of ``num_permutations`` relabellings of the event
+    among those rows (seeded) at least as far apart, counting the observed one (NaN
+    for both when either group is empty)."""
+    ran = np.asarray(valid, bool)
+    codes = np.asarray(codes)[ran].astype(int)
+    labels = np.asarray(event, bool)[ran]
+    if labels.all() or not labels.any():
+        return math.nan, math.nan
+
+    def distance(b: np.ndarray) -> float:
+        a = np.bincount(codes[b], minlength=options) / b.sum()
+        o = np.bincount(codes[~b], minlength=options) / (~b).sum()
+        return 0.5 * float(np.abs(a - o).sum())
+
+    observed = distance(labels)
+    rng = np.random.default_rng(seed)
+    null = np.array([distance(rng.permutation(labels)) for _ in range(int(num_permutations))])
+    return observed, float((1 + np.sum(null >= observed - 1e-12)) / (1 + null.size))
 
 
 def conditional_at_nominal(sample: UncertainSample, event: np.ndarray, valid: np.ndarray,
