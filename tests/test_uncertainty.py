@@ -390,3 +390,20 @@ def test_report_probabilities_are_the_rows_counts(tiny_runs):
         assert f"{k} of {len(rows)}" in report
     assert (root / "ecdf_a8_m_s2.png").stat().st_size > 10_000
     assert "not converged: raise study.n to about" in report  # 16 rows cannot be
+
+
+@pytest.mark.slow
+def test_report_breaks_the_rows_down_by_option(tiny_runs):
+    """The breakdown per push force is the stored rows' counts per option, and the
+    ranking measures the group by its options, not by an index."""
+    tmp, rows, _ = tiny_runs
+    (root,) = (tmp / "store1").iterdir()
+    report = (root / "report.md").read_text()
+    assert "## Breakdown by option" in report and "## Effects that reverse" in report
+    table = pd.read_csv(root / "reports" / "breakdown.csv").set_index("option")
+    for option, group in rows.groupby("group.hav"):
+        assert table.loc[option, "rows"] == len(group)
+        assert table.loc[option, "exceeding_5"] == int((group["a8_m_s2"] > 5.0).sum())
+        assert table.loc[option, "mean"] == pytest.approx(group["a8_m_s2"].mean())
+    ranking = pd.read_csv(root / "reports" / "ranking.csv").set_index("factor")
+    assert ranking.loc["hav", "test"] == "options"

@@ -37,7 +37,7 @@ from .common import (
 )
 
 __all__ = ["split_name", "option_name", "statistic_name", "interaction_sentence",
-           "breakdown_lines", "write_breakdown"]
+           "breakdown_lines", "interaction_lines", "breakdown_sections", "write_breakdown"]
 
 
 def split_name(split: Split) -> str:
@@ -196,6 +196,8 @@ def interaction_lines(values: Mapping[str, Mapping[str, np.ndarray]], splits: Se
     """The section naming every effect that reverses (``values``: metric → variant →
     array over the samples)."""
     found = interactions(values, splits, statistics, conf_level)
+    if not found:
+        return [], found
     reversing = [i for i in found if i.reverses]
     split_of = {s.name: s for s in splits}
     lines = ["## Effects that reverse", "",
@@ -218,6 +220,20 @@ def interaction_lines(values: Mapping[str, Mapping[str, np.ndarray]], splits: Se
     else:
         lines += [f"* {interaction_sentence(i, split_of)}" for i in reversing] + [""]
     return lines, found
+
+
+def breakdown_sections(values: Mapping[str, Mapping[str, np.ndarray]], splits: Sequence[Split],
+                       out: Path, *, metric: str, thresholds: Mapping[str, float],
+                       conf_level: float) -> list[str]:
+    """The breakdown of ``metric`` by option and the effects that reverse (on the mean
+    of every metric of ``values`` and on P(``metric`` > each threshold)); writes
+    their CSVs into ``out``. ``values``: metric → variant → array over the samples."""
+    table, frame = breakdown_lines(values[metric], splits, thresholds, metric, conf_level)
+    statistics = [*(Statistic(m) for m in values),
+                  *(Statistic(metric, t) for t in thresholds.values())]
+    effects, found = interaction_lines(values, splits, statistics, conf_level)
+    write_breakdown(out, frame, found)
+    return table + effects
 
 
 def write_breakdown(out: Path, frame: pd.DataFrame, found: Sequence[Interaction]) -> None:

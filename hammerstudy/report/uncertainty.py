@@ -35,6 +35,7 @@ from ..study.surrogate import (
     fit_surrogate,
     surrogate_exceedance,
 )
+from ..study.breakdown import splits_of
 from ..study.uncertainty import UncertaintyRun, aligned
 from ..study.uncertainty_analysis import (
     NOMINAL_BAND,
@@ -49,6 +50,7 @@ from ..study.uncertainty_analysis import (
     exceedance,
     exceedance_ranking,
 )
+from .breakdown import breakdown_sections
 from .common import (
     REGIME_NAMES,
     borderline_line,
@@ -260,9 +262,13 @@ def _ranking_section(run: UncertaintyRun, a8: np.ndarray, results: dict[str, Exc
     lines = ["## Which tolerance to tighten", "",
              "For each exceedance, the factors ranked by how differently they are "
              "distributed over the exceeding rows and the others (regional sensitivity: "
-             "the two-sample Kolmogorov-Smirnov distance, a group's option by its index, "
+             "the two-sample Kolmogorov-Smirnov distance of a factor's values; for a "
+             "config group's options, which have no order, the total variation distance "
+             "of their shares, the largest KS distance over every order of the options), "
              f"with a permutation p-value over {PERMUTATIONS} relabellings; *decides* marks p < "
-             f"{SIGNIFICANT_P}). *At nominal* is a conditional estimate, not a "
+             f"{SIGNIFICANT_P}. A factor whose effect reverses with another can decide "
+             "an exceedance and still not separate the rows here: the breakdown below "
+             "looks within each option. *At nominal* is a conditional estimate, not a "
              "re-weighting: the probability over the rows whose factor lies within ±"
              f"{NOMINAL_BAND:g} in probability of its nominal value (the "
              f"{200 * NOMINAL_BAND:.0f} % of its distribution around it; a discrete "
@@ -288,9 +294,9 @@ def _ranking_section(run: UncertaintyRun, a8: np.ndarray, results: dict[str, Exc
             decides = "decides" if r.p_value < SIGNIFICANT_P else ""
             at_nominal = (_prob(r.p, r.low, r.high) + f" ({int(r.rows)} rows)"
                           if r.rows else r.note or "n/a")
-            rows.append([names[factor], f"{r.ks:.3f}", f"{r.p_value:.3f}", decides,
-                         at_nominal])
-        lines += [*md_table(["factor", "KS distance", "p-value", "", "probability at "
+            rows.append([names[factor], f"{r.distance:.3f} ({r.test})", f"{r.p_value:.3f}",
+                         decides, at_nominal])
+        lines += [*md_table(["factor", "distance (test)", "p-value", "", "probability at "
                              "nominal [CI]"], rows), ""]
         frames.append(table.reset_index().assign(event=f"a8>{e.threshold:g}"))
     return lines, (pd.concat(frames) if frames else pd.DataFrame())
@@ -475,9 +481,12 @@ def write_uncertainty_report(run: UncertaintyRun) -> Path:
     lines += _verdict_lines(results, statistics, readings, frame) + _factor_lines(run.factors)
     lines += exceed_lines + stat_lines + _label_section(frame, n, s.conf_level)
     rank_lines, ranking = _ranking_section(run, a8, results)
-    lines += rank_lines + _surrogate_section(run, a8, results)
     out = root / "reports"
     out.mkdir(exist_ok=True)
+    lines += rank_lines + breakdown_sections(
+        {m: {"": values[m]} for m in metrics}, splits_of(run.sample), out,
+        metric=EXPOSURE_METRIC, thresholds=THRESHOLDS, conf_level=s.conf_level)
+    lines += _surrogate_section(run, a8, results)
     statistics.to_csv(out / "statistics.csv", index=False)
     pd.DataFrame([{"event": f"a8>{e.threshold:g}", **{k: getattr(e, k) for k in (
         "exceeding", "ran", "total", "p", "low", "high", "undecided", "bound_low",
