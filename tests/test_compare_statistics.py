@@ -20,7 +20,6 @@ from hammerstudy.study.breakdown import (
     Interaction,
     Split,
     Statistic,
-    interactions,
     option_breakdown,
     splits_of,
 )

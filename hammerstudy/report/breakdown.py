@@ -224,16 +224,17 @@ def interaction_lines(values: Mapping[str, Mapping[str, np.ndarray]], splits: Se
 
 def breakdown_sections(values: Mapping[str, Mapping[str, np.ndarray]], splits: Sequence[Split],
                        out: Path, *, metric: str, thresholds: Mapping[str, float],
-                       conf_level: float) -> list[str]:
+                       conf_level: float) -> tuple[list[str], list[Interaction]]:
     """The breakdown of ``metric`` by option and the effects that reverse (on the mean
-    of every metric of ``values`` and on P(``metric`` > each threshold)); writes
-    their CSVs into ``out``. ``values``: metric → variant → array over the samples."""
+    of every metric of ``values`` and on P(``metric`` > each threshold)), and every
+    effect checked; writes their CSVs into ``out``. ``values``: metric → variant →
+    array over the samples."""
     table, frame = breakdown_lines(values[metric], splits, thresholds, metric, conf_level)
     statistics = [*(Statistic(m) for m in values),
                   *(Statistic(metric, t) for t in thresholds.values())]
     effects, found = interaction_lines(values, splits, statistics, conf_level)
     write_breakdown(out, frame, found)
-    return table + effects
+    return table + effects, found
 
 
 def write_breakdown(out: Path, frame: pd.DataFrame, found: Sequence[Interaction]) -> None:

@@ -27,6 +27,7 @@ from ..metrics.exposure import (
     axis_factor_range,
 )
 from ..sim.catalogue import known_metrics
+from ..study.breakdown import splits_of
 from ..study.distributions import UncertainFactor, sample_uncertain
 from ..study.execute import failure_summary
 from ..study.surrogate import (
@@ -35,7 +36,6 @@ from ..study.surrogate import (
     fit_surrogate,
     surrogate_exceedance,
 )
-from ..study.breakdown import splits_of
 from ..study.uncertainty import UncertaintyRun, aligned
 from ..study.uncertainty_analysis import (
     NOMINAL_BAND,
@@ -78,7 +78,7 @@ from .exposure import (
 )
 
 __all__ = ["write_uncertainty_report", "EXPOSURE_METRIC", "THRESHOLDS", "SURROGATE_SAMPLES",
-           "ReadingVerdict", "reading_verdicts"]
+           "ReadingVerdict", "reading_verdicts", "factors_section"]
 
 log = logging.getLogger("hammerstudy")
 
@@ -116,7 +116,9 @@ def _factor_name(factor: UncertainFactor) -> str:
     return named(factor.name)
 
 
-def _factor_lines(factors: Sequence[UncertainFactor]) -> list[str]:
+def factors_section(factors: Sequence[UncertainFactor]) -> list[str]:
+    """The factors' table of an uncertainty or comparison report: each factor's name,
+    its distribution in absolute values and its nominal."""
     rows = []
     for f in factors:
         info = column_info(f.name)
@@ -478,14 +480,15 @@ def write_uncertainty_report(run: UncertaintyRun) -> Path:
         a8, a8_ci, {name: values[metric] for name, metric in TIME_TO.items()},
         aligned(frame, n, AXIS_COLUMN), conf_level=s.conf_level,
         num_resamples=s.num_resamples, seed=s.seed)
-    lines += _verdict_lines(results, statistics, readings, frame) + _factor_lines(run.factors)
+    lines += _verdict_lines(results, statistics, readings, frame) + factors_section(run.factors)
     lines += exceed_lines + stat_lines + _label_section(frame, n, s.conf_level)
     rank_lines, ranking = _ranking_section(run, a8, results)
     out = root / "reports"
     out.mkdir(exist_ok=True)
-    lines += rank_lines + breakdown_sections(
+    breakdown, _ = breakdown_sections(
         {m: {"": values[m]} for m in metrics}, splits_of(run.sample), out,
         metric=EXPOSURE_METRIC, thresholds=THRESHOLDS, conf_level=s.conf_level)
+    lines += rank_lines + breakdown
     lines += _surrogate_section(run, a8, results)
     statistics.to_csv(out / "statistics.csv", index=False)
     pd.DataFrame([{"event": f"a8>{e.threshold:g}", **{k: getattr(e, k) for k in (

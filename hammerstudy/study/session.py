@@ -44,6 +44,7 @@ from .store import (
     PARTS_DIR,
     RESULTS_FILE,
     SUCCESS_STATUSES,
+    VARIANT_COLUMN,
     RunStore,
     record_failure,
     record_from_result,
@@ -180,14 +181,17 @@ def evaluate_row(
 
 
 def one_per_sample(frame: pd.DataFrame) -> pd.DataFrame:
-    """The row of each sample index the analysis uses: a successful one if any (a retry
-    after a failure), else the latest."""
+    """The row of each sample index (of each variant and sample index, for a
+    comparison's rows) the analysis uses: a successful one if any (a retry after a
+    failure), else the latest."""
     if frame.empty:
         return frame
+    key = [VARIANT_COLUMN, "sample_index"] if VARIANT_COLUMN in frame.columns \
+        else ["sample_index"]
     order = frame.assign(_failed=frame["status"] == "failed").sort_values(
-        ["sample_index", "_failed", "finished_at"], ascending=[True, True, False]
+        [*key, "_failed", "finished_at"], ascending=[True] * len(key) + [True, False]
     )
-    return order.drop_duplicates("sample_index").drop(columns="_failed")
+    return order.drop_duplicates(key).drop(columns="_failed")
 
 
 def failure_summary(frame: pd.DataFrame) -> str:

@@ -53,6 +53,9 @@ column                 type         meaning
 ``overrides``          string       JSON list of the override strings of the run
                                     (``hammerstudy.simulate(json.loads(...))`` reruns
                                     it), null when not given
+``variant``            string       a comparison study's variant (``study=compare``):
+                                    its rows share their ``sample_index`` across the
+                                    variants; absent in other stores
 ``group.<g>``          string       group choices: ``group.hav`` = ``adewusi_6dof_p75``
 ``cfg.<path>``         see below    every value of the model configuration (the tool,
                                     hav, glove, workpiece, sim and exposure groups), by
@@ -88,9 +91,11 @@ read_parquet(['root/results.parquet', 'root/parts/*.parquet'], union_by_name = t
 ``"cfg.tool.speed_bpm"``. ``root/**/*.parquet`` is not the rows: it takes
 ``reports/`` too. Or :func:`hammerstudy.results.load`, which also deduplicates.
 
-Deduplication: rows with the same ``(study_id, sample_index, run_id)`` are one run
-tried more than once (a resume, a rerun of a failure); :meth:`RunStore.read` keeps
-the latest successful row (``ok`` or ``weak-regime``), else the latest row.
+Deduplication: rows with the same ``(study_id, variant, sample_index, run_id)`` are one
+run tried more than once (a resume, a rerun of a failure); :meth:`RunStore.read` keeps
+the latest successful row (``ok`` or ``weak-regime``), else the latest row. (The
+variant is part of the key, so that two variants of a comparison that give one sample
+the same configuration keep a row each.)
 
 >>> store = RunStore("outputs/studies/oat")                          # doctest: +SKIP
 >>> store.write_part([record_from_result(res, study_id="oat", sample_index=0,
@@ -142,6 +147,7 @@ __all__ = [
     "to_frame",
     "read_metadata",
     "CORE_COLUMNS",
+    "VARIANT_COLUMN",
     "OK_REGIMES",
     "SUCCESS_STATUSES",
     "STATUSES",
@@ -186,7 +192,9 @@ CORE_SCHEMA = pa.schema(
     ]
 )
 CORE_COLUMNS = tuple(CORE_SCHEMA.names)
-_DEDUP_KEY = ("study_id", "sample_index", "run_id")
+#: The column of a comparison study's variant name (text; absent in other stores).
+VARIANT_COLUMN = "variant"
+_DEDUP_KEY = ("study_id", VARIANT_COLUMN, "sample_index", "run_id")
 _LIBRARIES = ("numpy", "scipy", "numba", "pandas", "pyarrow", "SALib", "hydra-core", "omegaconf")
 
 
@@ -422,7 +430,7 @@ def _column_array(name: str, values: list) -> pa.Array:
     """Values of one column, typed by the column-naming scheme."""
     if name in CORE_SCHEMA.names:
         return pa.array(values, type=CORE_SCHEMA.field(name).type)
-    if name.startswith("group."):
+    if name.startswith("group.") or name == VARIANT_COLUMN:
         return pa.array([None if v is None else str(v) for v in values], type=pa.string())
     if not (name.startswith("cfg.") or name.startswith("info.")):  # metric or stat.*
         try:
@@ -522,12 +530,15 @@ def _unify(tables: Sequence[pa.Table]) -> pa.Table:
 
 
 def _dedup(table: pa.Table) -> pa.Table:
-    """Keep one row per ``(study_id, sample_index, run_id)``: the latest successful
-    one, else the latest; rows ordered by study, sample index and time."""
+    """Keep one row per ``(study_id, variant, sample_index, run_id)``: the latest
+    successful one, else the latest; rows ordered by study, sample index and time."""
     if table.num_rows == 0:
         return table
+    variant = (table[VARIANT_COLUMN].to_pylist() if VARIANT_COLUMN in table.column_names
+               else [None] * table.num_rows)
     keys = pd.DataFrame({
         "study_id": table["study_id"].to_pylist(),
+        VARIANT_COLUMN: ["" if v is None else str(v) for v in variant],
         "sample_index": table["sample_index"].to_numpy(zero_copy_only=False),
         "run_id": table["run_id"].to_pylist(),
         "success": pc.is_in(table["status"], pa.array(SUCCESS_STATUSES)).to_numpy(

@@ -1,0 +1,134 @@
+"""study=compare: every sample under every variant, each stored row keyed by its variant
+and sample index so that none merges with another (two variants that give a sample the
+same configuration included), a failed row resumed alone; the report's figures are the
+stored rows'."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from hammerstudy.study.session import one_per_sample
+from hammerstudy.study.store import RunStore
+
+TINY = """\
+description: two variants that compose the same model, to test the keys
+outputs: [handle_acc_hw_rms_m_s2]
+overrides: [sim.steady=window, sim.duration_s=0.3, sim.measure_s=0.1]
+factors:
+  tool.mass_striker_kg: {distribution: normal, relative: true, sd: 0.02}
+  exposure.daily_hours: {distribution: uniform, low: 2, high: 6}
+"""
+
+# The study layer's run, on a plan composed here (the app's composition), so that a
+# fault can be injected into the worker through its environment.
+SCRIPT = textwrap.dedent("""\
+    import json, sys
+    from hammerstudy.app.build import build_case, compose_checked, reference_overrides
+    from hammerstudy.study.compare import (ComparisonPlan, ComparisonVariant,
+                                           run_comparison_study)
+    from hammerstudy.study.settings import StudySettings
+    from hammerstudy.study.study_file import load_study_file
+    from hammerstudy.study.uncertainty import Variant, uncertain_factors
+    from hammerstudy.report.compare import write_comparison_report
+
+    design, store, variants = sys.argv[1], sys.argv[2], json.loads(sys.argv[3])
+    study_file = load_study_file(design)
+    base = list(study_file.overrides)
+
+    def case(overrides):
+        return build_case(compose_checked(overrides),
+                          reference_cfg=compose_checked(reference_overrides(overrides)))
+
+    nominal = case(base)
+    factors = uncertain_factors(study_file, nominal, group_nominals={})
+    chosen = tuple(ComparisonVariant(name, tuple(o)) for name, o in variants.items())
+    cases = {v.name: {(): Variant(case([*base, *v.overrides]), (*base, *v.overrides), {})}
+             for v in chosen}
+    settings = StudySettings(kind="uncertainty", design=design, name="", n=2,
+        second_order=False, levels=3, trajectories=4, seed=7, n_jobs=1,
+        num_resamples=50, conf_level=0.95, impute="none", store_dir=store, progress=False,
+        executor="loky", dask_address="", trials=0, optuna_storage="")
+    run = run_comparison_study(nominal, ComparisonPlan(factors, chosen, cases), settings,
+                               study_file, base_overrides=base, group_choices={},
+                               resume=True, force=False)
+    write_comparison_report(run)
+    print(run.root)
+""")
+
+
+def _run(tmp_path: Path, variants: dict, faults: str = "") -> Path:
+    design = tmp_path / "tiny.yaml"
+    design.write_text(TINY)
+    env = {k: v for k, v in os.environ.items() if k != "HAMMERSTUDY_FAULTS"}
+    if faults:
+        env["HAMMERSTUDY_FAULTS"] = faults
+    done = subprocess.run([sys.executable, "-c", SCRIPT, str(design), str(tmp_path / "store"),
+                           json.dumps(variants)], capture_output=True, text=True, timeout=600,
+                          env=env)
+    assert done.returncode == 0, done.stderr[-3000:]
+    return Path(done.stdout.strip().splitlines()[-1])
+
+
+@pytest.mark.slow
+def test_rows_of_variants_with_one_configuration_keep_a_row_each_and_resume(tmp_path):
+    """Variants `as is` and `1830 bpm` (the nominal blow rate): every sample gives both
+    the same configuration, hence the same run id. The store keeps all four rows, and
+    the row that failed (design row 3: sample 1 under the second variant) is the only
+    one the resume runs."""
+    variants = {"as is": [], "1830 bpm": ["tool.speed_bpm=1830"]}
+    root = _run(tmp_path, variants, faults="raise@3")
+    rows = RunStore(root).read()
+    assert len(rows) == 4
+    assert sorted(zip(rows["variant"], rows["sample_index"], strict=True)) == [
+        ("1830 bpm", 0), ("1830 bpm", 1), ("as is", 0), ("as is", 1)]
+    failed = rows[rows["status"] == "failed"]
+    assert failed[["variant", "sample_index"]].values.tolist() == [["1830 bpm", 1]]
+    ok = rows[rows["status"] != "failed"].set_index(["variant", "sample_index"])
+    assert ok.loc[("as is", 0), "run_id"] == ok.loc[("1830 bpm", 0), "run_id"]
+    first = ok["finished_at"].copy()
+
+    root = _run(tmp_path, variants)
+    every = RunStore(root).read(dedup=False)
+    assert len(every) == 5  # the four, and one retry
+    # (the failed row's run id is its overrides' hash, as the fault struck before the
+    # case was built: the store keeps it beside the retry, the analysis the retry)
+    rows = one_per_sample(RunStore(root).read()).set_index(["variant", "sample_index"])
+    assert len(rows) == 4 and (rows["status"] != "failed").all()
+    for key, when in first.items():  # the stored rows did not run again
+        assert rows.loc[key, "finished_at"] == when
+    # the same configuration, the same metrics: the pairs' differences are 0
+    a, b = rows.xs("as is"), rows.xs("1830 bpm")
+    np.testing.assert_array_equal(a["a8_m_s2"].to_numpy(), b["a8_m_s2"].to_numpy())
+    differences = pd.read_csv(root / "reports" / "differences.csv")
+    assert (differences.loc[differences.statistic == "mean", "paired"] == 0).all()
+
+
+@pytest.mark.slow
+def test_report_figures_are_the_stored_rows(tmp_path):
+    """Two variants that differ (the orifice): the report's paired difference is the
+    mean of the stored rows' per-sample differences, its exceedance counts the rows'."""
+    variants = {"nominal orifice": [], "wider orifice": ["tool.orifice_diameter_m=0.0041"]}
+    root = _run(tmp_path, variants)
+    rows = RunStore(root).read()
+    pivot = rows.pivot(index="sample_index", columns="variant", values="a8_m_s2")
+    d = (pivot["wider orifice"] - pivot["nominal orifice"]).to_numpy()
+    table = pd.read_csv(root / "reports" / "differences.csv")
+    mean = table[(table.metric == "a8_m_s2") & (table.statistic == "mean")].iloc[0]
+    assert (mean.reference, mean.other) == ("nominal orifice", "wider orifice")
+    assert mean.paired == pytest.approx(d.mean())
+    exceed = pd.read_csv(root / "reports" / "exceedance.csv").set_index(["variant", "event"])
+    for name in variants:
+        k = int((rows.loc[rows.variant == name, "a8_m_s2"] > 5.0).sum())
+        assert exceed.loc[(name, "a8>5"), "exceeding"] == k
+    assert (root / "pairs_nominal_orifice_wider_orifice.png").stat().st_size > 10_000
+    report = (root / "report.md").read_text()
+    assert "two separate studies" in report and "## Regimes and orbits per variant" in report
