@@ -132,3 +132,29 @@ def test_report_figures_are_the_stored_rows(tmp_path):
     assert (root / "pairs_nominal_orifice_wider_orifice.png").stat().st_size > 10_000
     report = (root / "report.md").read_text()
     assert "two separate studies" in report and "## Regimes and orbits per variant" in report
+
+
+def test_store_keys_rows_by_variant_too(tmp_path):
+    """Two rows with one study, sample index and run id are one run tried twice, unless
+    their variants differ: then both are kept (and a row without a variant column is
+    keyed as before)."""
+    from hammerstudy.study.store import record_failure
+
+    def row(variant, error):
+        record = record_failure(None, study_id="s", sample_index=0, error=error,
+                                run_id_="same")
+        if variant is not None:
+            record["variant"] = variant
+        return record
+
+    store = RunStore(tmp_path / "a")
+    store.write_part([row("bare", "one"), row("glove", "two")])
+    store.write_part([row("glove", "three")])
+    store.collect()
+    rows = store.read()
+    assert sorted(zip(rows["variant"], rows["error"], strict=True)) == [
+        ("bare", "one"), ("glove", "three")]
+    plain = RunStore(tmp_path / "b")
+    plain.write_part([row(None, "one")])
+    plain.write_part([row(None, "two")])
+    assert plain.read()["error"].tolist() == ["two"]
