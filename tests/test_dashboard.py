@@ -400,3 +400,30 @@ def test_exceedance_is_per_variant_when_the_rows_carry_one(tmp_path):
     assert panel["by_variant"] is True
     rows = rows_page(snapshot, plan, filters={"variant": "gloved"})
     assert rows["total"] == 4 and "variant" in [c["column"] for c in rows["columns"]]
+
+
+def test_a_comparison_shows_the_reports_paired_differences(tmp_path):
+    """The comparison panel is the report's pair analysis of the rows stored so far:
+    the paired mean difference of A(8) is the mean of the per-sample differences
+    (computed here), and the exceedance counts are each variant's."""
+    from hammerstudy.report.live import ANALYSES, comparison_panel
+
+    a8 = {"bare hand": [3.0, 4.0, 5.5, 6.0], "glove": [2.5, 4.2, 5.0, 5.1]}
+    records = []
+    for k, (variant, values) in enumerate(a8.items()):
+        for i, value in enumerate(values):
+            records.append(record_from_result(_result(1300.0 + 10 * i + k, value),
+                                              study_id="c", sample_index=i))
+            records[-1].update(a8_m_s2=value, variant=variant)
+    RunStore(tmp_path / "c").write_part(records)
+    snapshot = LiveStore(tmp_path / "c").snapshot()
+    plan = study_plan({})
+    panel = comparison_panel(snapshot.frame, plan)
+    (a8_row,) = [d for d in panel["differences"] if d["metric"] == "a8_m_s2"]
+    assert (a8_row["reference"], a8_row["other"], a8_row["pairs"]) == ("bare hand", "glove", 4)
+    expected = sum(g - b for g, b in zip(a8["glove"], a8["bare hand"], strict=True)) / 4
+    assert a8_row["paired"]["estimate"] == pytest.approx(expected)
+    assert a8_row["share_less"]["p"] == pytest.approx(3 / 4)
+    limit = [e for e in panel["events"] if "> 5" in e["event"]][0]
+    assert limit["paired"]["estimate"] == pytest.approx(1 / 4 - 2 / 4)
+    assert comparison_panel in ANALYSES["compare"]

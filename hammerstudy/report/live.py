@@ -17,7 +17,9 @@ study's ``report.md`` means.
   screening over the complete trajectories, for ``optimize`` the Pareto front
   (:func:`~hammerstudy.study.search.pareto_front`) with the designs another may
   dominate within the noise, for ``uncertainty`` the probabilities of exceeding the EU
-  values (:func:`~hammerstudy.study.uncertainty_analysis.exceedance`); and for every
+  values (:func:`~hammerstudy.study.uncertainty_analysis.exceedance`), for ``compare``
+  those of each variant and the paired differences of every two
+  (:func:`comparison_panel`); and for every
   store with factors the regime map (the two factors that separate the working runs
   best, :func:`~hammerstudy.study.given_data.regime_sensitivity`).
 * :func:`rows_page`: the rows table, filtered, sorted and cut into pages on the server
@@ -29,6 +31,7 @@ shares, regime map, rows) need nothing. Nothing here writes a file.
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Callable, Mapping
 from typing import Any
@@ -384,6 +387,67 @@ def exceedance_panel(frame: pd.DataFrame, plan: StudyPlan) -> dict | None:
             "by_variant": VARIANT in rows.columns}
 
 
+def _variant_names(frame: pd.DataFrame, plan: StudyPlan) -> list[str]:
+    """The variants in the study file's order (else in the rows' order)."""
+    own = getattr(plan.study_file, "own", None) or {}
+    named = [v.name for v in own.get("variants", ())]
+    seen = [str(v) for v in dict.fromkeys(frame[VARIANT].dropna())]
+    return [v for v in named if v in seen] + [v for v in seen if v not in named]
+
+
+def _interval(d: Any) -> dict[str, float]:
+    return {"estimate": d.estimate, "low": d.low, "high": d.high}
+
+
+def comparison_panel(frame: pd.DataFrame, plan: StudyPlan) -> dict | None:
+    """The paired differences of a comparison study over the pairs stored so far (the
+    report's, :func:`~hammerstudy.report.compare.pair_differences`): per two variants
+    and metric the paired mean difference beside the one two separate studies would
+    give and the share of samples where the later variant gives less; per EU value the
+    paired difference of the exceedance probabilities beside the unpaired one."""
+    from ..study.compare import variant_values
+    from ..study.comparison_analysis import (
+        independent_proportion_difference,
+        paired_proportion_difference,
+    )
+    from .compare import pair_differences
+    from .uncertainty import EXPOSURE_METRIC, THRESHOLDS
+
+    if VARIANT not in frame.columns or frame.empty:
+        return None
+    rows = _ordered(frame)
+    names = _variant_names(rows, plan)
+    if len(names) < 2:
+        return None
+    conf = float(plan.settings.get("conf_level", 0.95) or 0.95)
+    n = int(rows["sample_index"].max()) + 1
+    metrics = list(dict.fromkeys([EXPOSURE_METRIC, *_outputs(plan, rows)]))
+    metrics = [m for m in metrics if m in rows.columns]
+    values = {m: variant_values(rows, n, names, m) for m in metrics}
+    differences, events = [], []
+    for i, j in itertools.combinations(range(len(names)), 2):
+        for m in metrics:
+            item = pair_differences(values[m], names[i], names[j], m, conf)
+            less = item["less"]
+            differences.append({
+                "reference": names[i], "other": names[j], "metric": m,
+                "label": column_label(m), "pairs": item["pairs"],
+                "paired": _interval(item["paired"]), "unpaired": _interval(item["unpaired"]),
+                "share_less": {"p": less.p, "low": less.low, "high": less.high,
+                               "ties": less.ties}})
+        if EXPOSURE_METRIC in values:
+            a, b = values[EXPOSURE_METRIC][names[i]], values[EXPOSURE_METRIC][names[j]]
+            for name, t in THRESHOLDS.items():
+                p = paired_proportion_difference(a, b, t, conf)
+                events.append({"reference": names[i], "other": names[j],
+                               "event": f"A(8) > {t:g} m/s² (EU {name})", "pairs": p.rows,
+                               "paired": _interval(p),
+                               "unpaired": _interval(independent_proportion_difference(
+                                   a, b, t, conf))})
+    return {"kind": "comparison", "conf_level": conf, "variants": names,
+            "differences": differences, "events": events}
+
+
 def regime_map_panel(frame: pd.DataFrame, plan: StudyPlan) -> dict | None:
     """The runs over the two factors that separate the working runs from the others
     best (the KS distances of the report's regime sensitivity), coloured by regime,
@@ -426,8 +490,9 @@ ANALYSES: dict[str, tuple[Callable[[pd.DataFrame, StudyPlan], dict | None], ...]
     "morris": (morris_panel,),
     "optimize": (pareto_panel,),
     "uncertainty": (exceedance_panel,),
-    # rows with ``variant`` and ``sample_index``: the probabilities of each variant
-    "comparison": (exceedance_panel,),
+    # rows with ``variant`` and ``sample_index``: the probabilities of each variant, and
+    # the paired differences of every two
+    "compare": (exceedance_panel, comparison_panel),
 }
 
 

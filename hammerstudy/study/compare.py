@@ -59,6 +59,7 @@ __all__ = [
     "ComparisonRun",
     "ComparisonSession",
     "parse_variants",
+    "comparison_plan",
     "run_comparison_study",
     "variant_values",
     "MAX_NAME_CHARS",
@@ -231,6 +232,108 @@ def _evaluate(index: int, row: dict, *, cases: Mapping[str, Mapping[tuple, Varia
     return evaluate_row(index, values, base_case=variant.case,
                         base_overrides=variant.overrides, study_id=study_id,
                         group_choices=dict(variant.group_choices))
+
+
+def comparison_plan(study_file: StudyFile, variants: Sequence[ComparisonVariant],
+                    base: Sequence[str], configuration: Any) -> ComparisonPlan:
+    """Check a comparison before any row runs and compose every variant's case of
+    every combination of the factors' group options (``configuration``: the
+    :class:`~hammerstudy.study.configuration.Configuration` the app hands down). One
+    ``ValueError`` line naming the field for the first problem:
+
+    * a variant's override of a key a factor draws (``variants.<name>``: the factor
+      would overwrite it), or of a parameter of a group whose option a factor draws;
+    * a key the study file's overrides or the command line set that every variant sets
+      (it would be ignored);
+    * a variant that does not compose (its error, under ``variants.<name>``), and the
+      factors' own checks under each variant (``study=uncertainty``'s);
+    * a factor on a parameter the variants differ in (``factors.<key>``: it would
+      overwrite what they differ in);
+    * two variants that compose the same model in every combination of options."""
+    from .uncertainty import uncertainty_plan
+
+    where = f"study file {study_file.path}"
+    variants = tuple(variants)
+    if len(variants) < 2:
+        raise ValueError(f"{where}: variants: a comparison needs two or more variants, got "
+                         f"{len(variants)}")
+    drawn = set(study_file.factors)
+    groups = set(configuration.groups)
+    for v in variants:
+        for item in v.overrides:
+            key = item.partition("=")[0]
+            owner = key.partition(".")[0]
+            if key in drawn:
+                raise ValueError(f"{where}: variants.{v.name}: {item} would be overwritten: "
+                                 f"factors.{key} draws {key} in every row; drop one of them")
+            if owner != key and owner in drawn and owner in groups:
+                raise ValueError(f"{where}: variants.{v.name}: {item} sets a parameter of "
+                                 f"the {owner} option that factors.{owner} draws in every "
+                                 f"row: every drawn option would take it; give each option "
+                                 f"its own file (--config-dir), or drop one of them")
+    for item in base:
+        key = item.partition("=")[0].strip().lstrip("+~")
+        if key and all(key in v.keys() for v in variants):
+            source = ("its overrides set" if item in study_file.overrides
+                      else "the command line sets")
+            raise ValueError(f"{where}: {source} {item}, but every variant sets {key}: the "
+                             "override would be ignored; drop it (or a variant's)")
+    cases: dict[str, Mapping[tuple, Variant]] = {}
+    chosen: list[ComparisonVariant] = []
+    factors: tuple[UncertainFactor, ...] | None = None
+    for v in variants:
+        overrides = [*base, *v.overrides]
+        try:
+            case = configuration.case(overrides)
+        except ValueError as error:
+            raise ValueError(f"{where}: variants.{v.name}: {error}") from None
+        try:
+            plan = uncertainty_plan(study_file, overrides, case, configuration)
+        except ValueError as error:
+            raise ValueError(f"{error} (under variants.{v.name})") from None
+        if factors is None:
+            factors = plan.factors
+        cases[v.name] = plan.variants
+        own = {g: configuration.chosen_option(g, overrides) for g in v.keys() if g in groups}
+        chosen.append(ComparisonVariant(v.name, v.overrides, own))
+    factors = factors or ()
+    _check_factors_shared(where, factors, chosen, cases)
+    _check_variants_differ(where, chosen, cases)
+    return ComparisonPlan(factors, tuple(chosen), cases)
+
+
+def _check_factors_shared(where: str, factors: Sequence[UncertainFactor],
+                          variants: Sequence[ComparisonVariant],
+                          cases: Mapping[str, Mapping[tuple, Variant]]) -> None:
+    """A factor's parameter must have one value in every variant's cases: a factor on
+    a parameter the variants differ in would overwrite their difference."""
+    for factor in factors:
+        if factor.is_group:
+            continue
+        values = {v.name: sorted({c.case.numeric(factor.name) for c in cases[v.name].values()})
+                  for v in variants}
+        if len({tuple(x) for x in values.values()}) > 1:
+            shown = ", ".join(f"{name}: {'/'.join(f'{x:g}' for x in xs)}"
+                              for name, xs in values.items())
+            raise ValueError(f"{where}: factors.{factor.name} draws {factor.name} in every "
+                             f"row, but the variants differ in it ({shown}): the factor "
+                             "would overwrite what they differ in; drop it from the "
+                             "factors, or compare what it does not draw")
+
+
+def _check_variants_differ(where: str, variants: Sequence[ComparisonVariant],
+                           cases: Mapping[str, Mapping[tuple, Variant]]) -> None:
+    """Two variants whose cases are the same model in every combination of options
+    compare nothing."""
+    for j, b in enumerate(variants):
+        for a in variants[:j]:
+            same = all(cases[a.name][key].case.config_hash == cases[b.name][key].case.config_hash
+                       for key in cases[a.name])
+            if same:
+                what = " ".join(b.overrides) or "no overrides"
+                raise ValueError(f"{where}: variants.{b.name} ({what}) composes the same "
+                                 f"model as variants.{a.name}: a comparison needs variants "
+                                 "that differ; change one of them, or drop it")
 
 
 def run_comparison_study(

@@ -275,6 +275,29 @@ function exceedancePanel(p) {
       el("td", {class: "num", text: e.undecided}))));
 }
 
+function comparisonPanel(p) {
+  const ci = d => d.estimate === null ? "—" : `${num(d.estimate, 3)} [${num(d.low, 3)}, ${num(d.high, 3)}]`;
+  const level = `${Math.round(100 * p.conf_level)} %`;
+  return el("div", {},
+    el("p", {class: "muted", text: "Every sample runs under every variant: the paired difference (the same samples) " +
+      "beside the interval two separate studies of the same size would give."}),
+    el("table", {id: "comparison-table"},
+      el("tr", {}, ["difference", "metric", "pairs", `paired [${level}]`, `two separate studies [${level}]`,
+        "share of samples lower"].map(h => el("th", {text: h}))),
+      p.differences.map(d => el("tr", {"data-metric": d.metric},
+        el("td", {text: `${d.other} − ${d.reference}`}), el("td", {text: d.label}),
+        el("td", {class: "num", text: d.pairs}), el("td", {class: "num", text: ci(d.paired)}),
+        el("td", {class: "num", text: ci(d.unpaired)}),
+        el("td", {class: "num", text: `${pct(d.share_less.p)} (${pct(d.share_less.low)} – ${pct(d.share_less.high)})`})))),
+    el("table", {id: "comparison-events"},
+      el("tr", {}, ["difference", "event", "pairs", `paired [${level}]`, `two separate studies [${level}]`]
+        .map(h => el("th", {text: h}))),
+      p.events.map(e => el("tr", {},
+        el("td", {text: `${e.other} − ${e.reference}`}), el("td", {text: e.event}),
+        el("td", {class: "num", text: e.pairs}), el("td", {class: "num", text: ci(e.paired)}),
+        el("td", {class: "num", text: ci(e.unpaired)})))));
+}
+
 function regimeMapPanel(p) {
   const chart = el("div", {class: "plot", id: "regime-map"});
   const pts = p.points, traces = [];
@@ -305,6 +328,7 @@ function regimeMapPanel(p) {
 
 const PANELS = {sobol: ["Sobol' indices", sobolPanel], morris: ["Morris screening", morrisPanel],
   pareto: ["Pareto front", paretoPanel], exceedance: ["Probability of exceeding the EU exposure values", exceedancePanel],
+  comparison: ["Paired differences of the variants", comparisonPanel],
   regime_map: ["Regime map", regimeMapPanel]};
 
 function renderAnalysis(a) {
