@@ -264,8 +264,9 @@ def comparison_plan(study_file: StudyFile, variants: Sequence[ComparisonVariant]
             key = item.partition("=")[0]
             owner = key.partition(".")[0]
             if key in drawn:
+                what = f"the {key} option" if key in groups else key
                 raise ValueError(f"{where}: variants.{v.name}: {item} would be overwritten: "
-                                 f"factors.{key} draws {key} in every row; drop one of them")
+                                 f"factors.{key} draws {what} in every row; drop one of them")
             if owner != key and owner in drawn and owner in groups:
                 raise ValueError(f"{where}: variants.{v.name}: {item} sets a parameter of "
                                  f"the {owner} option that factors.{owner} draws in every "
