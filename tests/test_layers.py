@@ -2,7 +2,8 @@
 
 Statically: import-linter's contracts in pyproject.toml (app > report > study > sim >
 metrics > kernel > models; only the app uses Hydra/OmegaConf; physics, kernel and
-metrics use no pandas, plotting or recording; only the kernel is compiled).
+metrics use no pandas, plotting or recording; only the kernel is compiled; no import
+circles inside a layer).
 At run time: importing a lower layer loads nothing above it, lazy imports included.
 """
 
@@ -47,6 +48,7 @@ RUNTIME = {
     "hammerstudy.study.uncertainty": ("hydra", "omegaconf"),
     "hammerstudy.study.surrogate": ("hydra", "omegaconf"),
     "hammerstudy.report.uncertainty": ("hydra", "omegaconf"),
+    "hammerstudy.kinds": ("hydra", "omegaconf"),
     "hammerstudy": ("hydra", "omegaconf", "pandas", "numba", "scipy"),
 }
 

@@ -1,6 +1,6 @@
 """The Hydra entry point: ``python -m hammerstudy [overrides]``.
 
-Composes ``hammerstudy/conf/config.yaml`` (tool, hand-arm, glove, workpiece, solver and study
+Composes ``conf/config.yaml`` (tool, hand-arm, glove, workpiece, solver and study
 groups) and runs what ``study`` asks for:
 
 * ``study=single`` (default): one simulation; prints what ran, its metrics (beside the
@@ -10,9 +10,9 @@ groups) and runs what ``study`` asks for:
   ``rerun=save`` the time series as ``run.rrd`` (``rerun=spawn`` opens the viewer).
   In a multirun (``-m``) every job adds its row to the sweep directory's store and
   the sweep is collected into ``results.parquet`` when it ends (also when jobs failed).
-* ``study=grid|sobol|morris|optimize|calibrate``: a design, a search or a fit from a
-  study file (``study.design=...``), run inside this one job
-  (:mod:`hammerstudy.app.studies`).
+* ``study=grid|sobol|morris|optimize|calibrate|uncertainty``: a study of a study file
+  (``study.design=...``), run inside this one job by its kind
+  (:mod:`hammerstudy.app.studies`, :mod:`hammerstudy.kinds`).
 * ``study=chapter4``: the thesis's Tables 4.3-4.14 beside ours.
 
 Ctrl-C and SIGTERM end the command with one line, "interrupted (...) ... run the same
@@ -127,12 +127,17 @@ from ..report.chapter4 import nominal_thesis_values  # noqa: E402
 from ..report.single_run import single_run_text  # noqa: E402
 from ..sim.run import SimulationError, set_cache_dir, simulate_case  # noqa: E402
 from ..study.execute import StudyInterrupted  # noqa: E402
-from ..study.session import cannot_write  # noqa: E402
-from ..study.settings import STUDY_FILE_KINDS  # noqa: E402
 from ..study.store import RunStore, record_failure, record_from_result  # noqa: E402
-from .build import CACHE_DIR, build_case, compose_checked, reference_overrides  # noqa: E402
+from .build import (  # noqa: E402
+    APP_JOBS,
+    CACHE_DIR,
+    build_case,
+    compose_checked,
+    reference_overrides,
+)
 from .compose import CONF_MODULE, add_config_dir  # noqa: E402
-from .errors import one_line, precheck  # noqa: E402
+from .errors import one_line  # noqa: E402
+from .precheck import check_output_directory, precheck  # noqa: E402
 from .schema import register_schemas  # noqa: E402
 
 log = logging.getLogger("hammerstudy")
@@ -164,7 +169,7 @@ def _main(cfg: DictConfig) -> float:
     overrides = list(hydra_cfg.overrides.task)
     kind = cfg.study.kind
     try:
-        if kind in STUDY_FILE_KINDS:
+        if kind not in APP_JOBS:  # a study kind (hammerstudy.kinds)
             from .studies import run_study
 
             root = run_study(cfg, overrides, _group_choices())
@@ -267,20 +272,6 @@ def _single(cfg: DictConfig, overrides: list[str], hydra_cfg) -> float:
     return float(result.metrics["handle_acc_hw_rms_m_s2"])
 
 
-def _check_output_directory(overrides: list[str], multirun: bool) -> None:
-    """The run (or sweep) directory must be writable before Hydra starts: one line
-    naming the key otherwise (an existing empty directory is all it leaves)."""
-    key = "hydra.sweep.dir" if multirun else "hydra.run.dir"
-    given = [o.partition("=")[2] for o in overrides if o.partition("=")[0] == key]
-    directory = Path(given[-1]) if given else Path("outputs")
-    reason = cannot_write(directory)
-    if reason:
-        where = f"{key} = {str(directory)!r}" if given else \
-            f"the working directory {str(Path.cwd())!r}"
-        raise ValueError(f"{where}: cannot write the run directory there ({reason}); run "
-                         f"from a writable directory or set {key}=...")
-
-
 class Terminated(KeyboardInterrupt):
     """SIGTERM, handled like Ctrl-C: finished rows stored, workers stopped."""
 
@@ -353,7 +344,7 @@ def _run() -> None:
     if not (args.help or args.hydra_help or args.cfg or args.info or args.shell_completion):
         try:
             precheck(overrides)
-            _check_output_directory(overrides, bool(args.multirun))
+            check_output_directory(overrides, bool(args.multirun))
         except Exception as error:  # noqa: BLE001 - every bad input ends in one line
             if _DEBUG:
                 raise

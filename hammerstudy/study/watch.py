@@ -14,9 +14,8 @@ reading it again must cost little and must never stop at a damaged file:
   is listed again (the rows are then in ``results.parquet``).
 * :func:`study_plan` reads the study's configuration from the store's provenance (the
   ``config_yaml`` every part carries) and its study file, to know the kind, the
-  factors in design order and the number of rows planned
-  (:func:`~hammerstudy.study.execute.check_size` for a design, ``study.n`` for an
-  uncertainty study, the trial budget for a search).
+  factors in design order and the number of rows planned (as its kind declares it:
+  :func:`hammerstudy.kinds.planned_rows`, which the app hands in).
 * :func:`study_progress` gives the rows stored of planned, the rate and the ETA, and
   whether the study is running, stopped or finished (:data:`STATES`).
 
@@ -286,14 +285,21 @@ class StudyPlan:
     note: str = ""
 
 
-def study_plan(config: Mapping[str, Any]) -> StudyPlan:
+#: How many rows a kind of study stores and in what blocks, from its settings and study
+#: file: ``planner(kind, settings, study_file) -> (rows, rows per block)``, each None
+#: where unknown (each kind declares it: :func:`hammerstudy.kinds.planned_rows`).
+Planner = Callable[[str, Any, Any], tuple[int | None, int | None]]
+
+
+def study_plan(config: Mapping[str, Any], planner: Planner | None = None) -> StudyPlan:
     """The plan of the study whose configuration is ``config`` (a store's
     ``config_yaml``, :attr:`StoreSnapshot.config`). The study file is looked up by its
     ``study.design`` name among the package's study files (or as the path it was given);
     a study file that cannot be found, or whose factors no longer match, leaves the
-    factors and the planned rows unknown and says so in ``note``."""
-    from .execute import check_size
-    from .settings import DESIGN_KINDS, SEARCH_KINDS, UNCERTAINTY_KIND, StudySettings
+    factors and the planned rows unknown and says so in ``note``. ``planner`` (the
+    study kinds', which the app hands in) gives the planned rows and their blocks;
+    without it they stay unknown."""
+    from .settings import StudySettings
     from .study_file import load_study_file
 
     study = dict(config.get("study") or {})
@@ -318,16 +324,11 @@ def study_plan(config: Mapping[str, Any]) -> StudyPlan:
     except (TypeError, ValueError) as error:
         plan.note = f"study settings not readable here ({_first(error)})"
         return plan
-    if kind in DESIGN_KINDS:
-        plan.planned = check_size(settings, len(factors))
-        if kind == "sobol":
-            plan.block = plan.planned // settings.n
-        elif kind == "morris":
-            plan.block = len(factors) + 1
-    elif kind == UNCERTAINTY_KIND:
-        plan.planned = settings.n
-    elif kind in SEARCH_KINDS:
-        plan.planned = settings.trials or study_file.search.trials
+    if planner is not None:
+        try:
+            plan.planned, plan.block = planner(kind, settings, study_file)
+        except ValueError as error:  # a kind this installation does not know
+            plan.note = _first(error)
     return plan
 
 
