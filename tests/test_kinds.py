@@ -56,6 +56,11 @@ TINY = {
                     + _WINDOW + "factors:\n"
                     "  tool.mass_striker_kg: {distribution: normal, relative: true, "
                     "sd: 0.02}\n", ["study.n=8"]),
+    "compare": ("description: conformance comparison\noutputs: [handle_acc_hw_rms_m_s2]\n"
+                + _WINDOW + "variants:\n  light: [tool.mass_bit_kg=0.3]\n"
+                "  heavy: [tool.mass_bit_kg=0.4]\nfactors:\n"
+                "  tool.mass_striker_kg: {distribution: normal, relative: true, "
+                "sd: 0.02}\n", ["study.n=4"]),
 }
 _TARGETS = ("group,case,overrides,metric,value,weight,reference\n"
             "fit,nominal,,handle_acc_hw_rms_m_s2,5.0,1.0,\n")
@@ -75,6 +80,10 @@ BAD = {
                            "factors:\n  tool.mass_striker_kg: [0.19, 0.21]\n"},
                   ("fit_groups", "'lab'")),
     "uncertainty": ({"overrides": ["study.n=6"]}, ("study.n", "power of two")),
+    # a variant that sets what a factor draws in every row: it would be overwritten
+    "compare": ({"factors": "factors:\n  tool.mass_bit_kg: {distribution: normal, "
+                            "relative: true, sd: 0.02}\n"},
+                ("variants.light", "factors.tool.mass_bit_kg")),
 }
 
 

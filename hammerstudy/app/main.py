@@ -10,7 +10,7 @@ groups) and runs what ``study`` asks for:
   ``rerun=save`` the time series as ``run.rrd`` (``rerun=spawn`` opens the viewer).
   In a multirun (``-m``) every job adds its row to the sweep directory's store and
   the sweep is collected into ``results.parquet`` when it ends (also when jobs failed).
-* ``study=grid|sobol|morris|optimize|calibrate|uncertainty``: a study of a study file
+* ``study=grid|sobol|morris|optimize|calibrate|uncertainty|compare``: a study of a study file
   (``study.design=...``), run inside this one job by its kind
   (:mod:`hammerstudy.app.studies`, :mod:`hammerstudy.kinds`).
 * ``study=chapter4``: the thesis's Tables 4.3-4.14 beside ours.

@@ -1,5 +1,5 @@
 """Studies inside one Hydra job: every ``study=`` option that runs a study file
-(``grid``, ``sobol``, ``morris``, ``optimize``, ``calibrate``, ``uncertainty``).
+(``grid``, ``sobol``, ``morris``, ``optimize``, ``calibrate``, ``uncertainty``, ``compare``).
 
 A row is not a Hydra job (Hydra costs 0.1-0.5 s a job, more than a run): this module
 turns the composed configuration into a :class:`~hammerstudy.kinds.base.StudyRequest`

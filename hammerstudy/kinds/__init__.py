@@ -19,6 +19,7 @@ from ..study.settings import StudySettings
 from ..study.study_file import StudyFile
 from .base import StudyKind, StudyRequest, kind_of, register, registered
 from .calibrate import Calibrate
+from .compare import Compare
 from .grid import Grid
 from .morris import Morris
 from .optimize import Optimize
@@ -29,7 +30,7 @@ __all__ = ["StudyKind", "StudyRequest", "kind_of", "kind_names", "registered", "
            "run_study", "planned_rows"]
 
 # The shipped kinds, in the order the messages and documents list them.
-register(Grid(), Sobol(), Morris(), Optimize(), Calibrate(), Uncertainty())
+register(Grid(), Sobol(), Morris(), Optimize(), Calibrate(), Uncertainty(), Compare())
 
 
 def kind_names() -> tuple[str, ...]:
