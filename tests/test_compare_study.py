@@ -158,3 +158,99 @@ def test_store_keys_rows_by_variant_too(tmp_path):
     plain.write_part([row(None, "one")])
     plain.write_part([row(None, "two")])
     assert plain.read()["error"].tolist() == ["two"]
+
+
+# ------------------------------------------------------------------ bad input
+_BAD_BASE = """\
+description: a comparison that must be refused
+outputs: [handle_acc_hw_rms_m_s2]
+overrides: [sim.steady=window, sim.duration_s=0.3, sim.measure_s=0.1]
+"""
+_FACTORS = """\
+factors:
+  tool.mass_striker_kg: {distribution: normal, relative: true, sd: 0.02}
+"""
+
+
+@pytest.mark.parametrize("text, needles", [
+    pytest.param("variants:\n  bare hand: [glove=none]\n" + _FACTORS,
+                 ("variants", "two or more variants", "'bare hand'"), id="one variant"),
+    pytest.param(_FACTORS, ("variants is missing",), id="no variants"),
+    pytest.param("variants:\n  bare: [glove=none]\n  as configured: []\n" + _FACTORS,
+                 ("variants.as configured", "same model as variants.bare"),
+                 id="variants that do not differ"),
+    pytest.param("variants:\n  bare: [glove=none]\n  light: [tool.mass_striker_kg=0.19]\n"
+                 + _FACTORS,
+                 ("variants.light", "tool.mass_striker_kg=0.19 would be overwritten",
+                  "factors.tool.mass_striker_kg"), id="an override a factor overwrites"),
+    pytest.param("variants:\n  bare: [glove=none]\n  glove: [glove=dong_air_bladder]\n"
+                 "factors:\n  glove: {distribution: discrete, options: "
+                 "{none: 0.5, dong_air_bladder: 0.5}}\n",
+                 ("variants.bare", "factors.glove draws the glove option"),
+                 id="a group option a factor draws"),
+    pytest.param("variants:\n  bare: [glove=none]\n  glove: [study.n=8]\n" + _FACTORS,
+                 ("variants.glove[0]", "not how the study runs"), id="an execution key"),
+    pytest.param("variants:\n  bare: [glove=none]\n  glove: [glove=no_such_glove]\n"
+                 + _FACTORS, ("variants.glove", "no_such_glove"), id="an unknown option"),
+])
+def test_bad_comparison_is_one_line_naming_the_field_and_exit_2(tmp_path, text, needles):
+    """Each refused before a row runs: exit 2, one line naming the field, no row file."""
+    from conftest import run_main
+
+    study = tmp_path / "bad.yaml"
+    study.write_text(_BAD_BASE + text)
+    done = run_main("hammerstudy", ["study=compare", f"study.design={study}", "study.n=4",
+                                    f"study.store_dir={tmp_path / 'store'}",
+                                    "study.progress=false", f"hydra.run.dir={tmp_path / 'run'}"])
+    assert done.returncode == 2, done.stdout + done.stderr
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("hammerstudy: error: "), done.stderr
+    for needle in needles:
+        assert needle in lines[0], lines[0]
+    assert not list(tmp_path.rglob("*.parquet"))
+
+
+@pytest.mark.slow
+def test_every_sample_runs_under_every_variant_with_its_values(tmp_path):
+    """study=compare from the command line: n samples x V variants rows, each with its
+    variant and sample index; a sample's drawn values (a parameter and a group option)
+    are the same under every variant (common random numbers), the variants' own
+    override differs, and the samples are the scrambled Sobol' sample the uncertainty
+    study draws with the same seed."""
+    from conftest import run_main
+
+    from hammerstudy.study.distributions import parse_uncertain_factor, sample_uncertain
+
+    study = tmp_path / "three.yaml"
+    study.write_text(_BAD_BASE + "variants:\n  light: [tool.mass_bit_kg=0.5]\n"
+                     "  middle: [tool.mass_bit_kg=0.55]\n  heavy: [tool.mass_bit_kg=0.6]\n"
+                     "factors:\n  tool.mass_striker_kg: {distribution: uniform, low: 0.19, "
+                     "high: 0.21}\n  hav: {distribution: discrete, options: "
+                     "{adewusi_6dof_p50: 0.5, adewusi_6dof_p75: 0.5}}\n")
+    store = tmp_path / "store"
+    done = run_main("hammerstudy", ["study=compare", f"study.design={study}", "study.n=4",
+                                    "study.seed=11", "study.name=three",
+                                    f"study.store_dir={store}", "study.progress=false",
+                                    "study.n_jobs=1", f"hydra.run.dir={tmp_path / 'run'}"])
+    assert done.returncode == 0, done.stdout + done.stderr
+    rows = RunStore(store / "three").read()
+    assert len(rows) == 12 and (rows["status"] != "failed").all()
+    assert sorted(zip(rows["variant"], rows["sample_index"], strict=True)) == sorted(
+        (v, s) for v in ("light", "middle", "heavy") for s in range(4))
+    by_sample = rows.groupby("sample_index")
+    assert (by_sample["cfg.tool.mass_striker_kg"].nunique() == 1).all()
+    assert (by_sample["group.hav"].nunique() == 1).all()
+    assert (by_sample["cfg.tool.mass_bit_kg"].nunique() == 3).all()
+    heavy = rows[rows["variant"] == "heavy"]
+    assert (heavy["cfg.tool.mass_bit_kg"] == 0.6).all()
+    discrete = {"adewusi_6dof_p50": 0.5, "adewusi_6dof_p75": 0.5}
+    factors = [parse_uncertain_factor("tool.mass_striker_kg", {"distribution": "uniform",
+                                      "low": 0.19, "high": 0.21}, nominal=0.2,
+                                      is_group=False, where="test"),
+               parse_uncertain_factor("hav", {"distribution": "discrete", "options": discrete},
+                                      nominal="adewusi_6dof_p75", is_group=True, where="test")]
+    drawn = sample_uncertain(factors, 4, 11).rows
+    first = by_sample.first()
+    assert first["cfg.tool.mass_striker_kg"].tolist() == pytest.approx(
+        [r["tool.mass_striker_kg"] for r in drawn], rel=1e-12)
+    assert first["group.hav"].tolist() == [r["hav"] for r in drawn]
