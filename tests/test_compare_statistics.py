@@ -330,3 +330,30 @@ def test_ranking_of_two_options_is_their_ks_distance():
     ks = stats.ks_2samp(codes[event], codes[~event]).statistic
     assert table.loc["hav", "distance"] == pytest.approx(ks)
     assert table.loc["x.y", "test"] == "KS"
+
+
+def test_reversal_across_the_halves_of_a_continuous_factor_is_said_in_words():
+    """The glove lowers A(8) by 1 m/s² in short days and raises it by 1 m/s² in long
+    ones (paired, 64 samples): the sentence names the hours' halves at their median;
+    the same effect that does not depend on the hours is not said."""
+    rng = np.random.default_rng(5)
+    n = 64
+    hours = 2.0 + 4.0 * (np.arange(n) + 0.5) / n
+    long_day = hours >= 4.0
+    bare = 5.0 + 0.2 * rng.standard_normal(n)
+    glove = bare + np.where(long_day, 1.0, -1.0) + 0.1 * rng.standard_normal(n)
+    split = Split("exposure.daily_hours", (LOWER_HALF, UPPER_HALF), long_day.astype(int),
+                  False, median=4.0)
+    lines, found = interaction_lines({"a8_m_s2": {"bare": bare, "glove": glove}}, [split],
+                                     [Statistic("a8_m_s2")], 0.95)
+    text = "\n".join(lines)
+    assert ("**Glove against bare: its effect on the mean A(8) [m/s²] reverses with "
+            "daily exposure time of the operator (`exposure.daily_hours`):**") in text, text
+    assert "in the lower half of daily exposure time of the operator (below its median 4 h)" \
+        in text
+    assert "in the upper half of daily exposure time of the operator (at or above its " \
+        "median 4 h)" in text
+    steady = bare - 1.0 + 0.1 * rng.standard_normal(n)
+    _, found = interaction_lines({"a8_m_s2": {"bare": bare, "glove": steady}}, [split],
+                                 [Statistic("a8_m_s2")], 0.95)
+    assert found and not any(i.reverses for i in found)
