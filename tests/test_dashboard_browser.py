@@ -229,3 +229,68 @@ def test_a_damaged_part_is_a_line_on_the_page(browser, live, tmp_path):
     finally:
         server.shutdown()
         server.server_close()
+
+
+def test_a_comparison_study_page_shows_its_reports_paired_differences(browser, tmp_path):
+    """A finished comparison (two variants, 4 samples each): its page's paired and
+    unpaired differences are the report's ``differences.csv``, the variants in the study
+    file's order (the dashboard reads the study file's ``variants`` as the kind does),
+    and its exceedance table gives each variant's probabilities of ``exceedance.csv``."""
+    from conftest import run_main
+
+    study = tmp_path / "pair.yaml"
+    study.write_text("description: a browser comparison\noutputs: [handle_acc_hw_rms_m_s2]\n"
+                     "overrides: [sim.steady=window, sim.duration_s=0.3, sim.measure_s=0.1]\n"
+                     "variants:\n  bare hand: [glove=none]\n"
+                     "  air-bladder glove: [glove=dong_air_bladder]\n"
+                     "factors:\n  tool.mass_striker_kg: {distribution: normal, relative: true,"
+                     " sd: 0.02}\n")
+    stores = tmp_path / "studies"
+    done = run_main("hammerstudy", ["study=compare", f"study.design={study}", "study.n=4",
+                                    "study.name=pair", f"study.store_dir={stores}",
+                                    "study.progress=false", "study.n_jobs=1",
+                                    f"hydra.run.dir={tmp_path / 'run'}"])
+    assert done.returncode == 0, done.stdout + done.stderr
+    server, url = _serve(stores)
+    try:
+        page = browser.new_page()
+        errors: list[str] = []
+        page.on("pageerror", lambda error: errors.append(str(error)))
+        page.goto(f"{url}#/study?store=pair")
+        page.wait_for_selector("#comparison-table tr[data-metric]", state="attached",
+                               timeout=60_000)
+        shown = pd.DataFrame(page.eval_on_selector_all(
+            "#comparison-table tr[data-metric]",
+            """rows => rows.map(r => ({metric: r.dataset.metric, reference: r.dataset.reference,
+                 other: r.dataset.other, paired_page: +r.dataset.paired,
+                 paired_low_page: +r.dataset.pairedLow, paired_high_page: +r.dataset.pairedHigh,
+                 unpaired_low_page: +r.dataset.unpairedLow,
+                 unpaired_high_page: +r.dataset.unpairedHigh}))"""))
+        expected = pd.read_csv(stores / "pair" / "reports" / "differences.csv")
+        expected = expected[expected["statistic"] == "mean"]
+        merged = expected.merge(shown, on=["reference", "other", "metric"])
+        # A(8) and the study file's outputs (the page adds the design pages' extra
+        # outputs, which the report does not have), each the report's; the variants in
+        # the study file's order (the reference first)
+        assert {"a8_m_s2", "handle_acc_hw_rms_m_s2"} <= set(merged["metric"])
+        assert set(merged["reference"]) == {"bare hand"}
+        for column in ("paired", "paired_low", "paired_high", "unpaired_low", "unpaired_high"):
+            np.testing.assert_allclose(merged[f"{column}_page"], merged[column], rtol=1e-12,
+                                       err_msg=column)
+        events = pd.DataFrame(page.eval_on_selector_all(
+            "#exceedance-table tr[data-variant]",
+            """rows => rows.map(r => ({variant: r.dataset.variant,
+                 threshold: +r.dataset.threshold, exceeding: +r.dataset.exceeding,
+                 p_page: +r.dataset.p, low_page: +r.dataset.low}))"""))
+        table = pd.read_csv(stores / "pair" / "reports" / "exceedance.csv")
+        table["threshold"] = table["event"].str.partition(">")[2].astype(float)
+        both = table.merge(events, on=["variant", "threshold"])
+        assert len(both) == len(table) == 4
+        np.testing.assert_allclose(both["p_page"], both["p"], rtol=1e-12)
+        np.testing.assert_allclose(both["low_page"], both["low"], rtol=1e-12)
+        assert errors == []
+        _not_blank(page.screenshot(full_page=True))
+        page.close()
+    finally:
+        server.shutdown()
+        server.server_close()

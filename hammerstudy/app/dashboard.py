@@ -165,16 +165,19 @@ class Dashboard:
 
     def _read(self, name: str):
         """``(entry, snapshot, plan, progress, store kind)`` of a store, read now."""
-        from ..kinds import planned_rows
+        from ..kinds import planned_rows, registered
         from ..report.live import live_columns
         from ..report.runs import store_kind
         from ..study.watch import check_factors, parse_config, study_plan, study_progress
 
+        # the study-file fields of a kind's own (a comparison's variants), read as
+        # the kind reads them
+        parsers = {f: parse for k in registered() for f, parse in k.parsers.items()}
         entry = self._entry(name)
         with entry.lock:
             if not entry.columns_chosen:  # the plan, from the provenance alone
                 config = parse_config(entry.live.peek_provenance().get("config_yaml"))
-                entry.live.set_columns(live_columns(study_plan(config, planned_rows)))
+                entry.live.set_columns(live_columns(study_plan(config, planned_rows, parsers)))
                 entry.columns_chosen = bool(config)
             snapshot = entry.live.snapshot()
         frame = snapshot.frame
@@ -182,7 +185,7 @@ class Dashboard:
         kind = store_kind(entry.path, ids)
         key = (snapshot.provenance.get("config_yaml"), tuple(frame.columns))
         if entry.plan is None or entry.plan[0] != key:  # the study file is read once
-            entry.plan = (key, check_factors(study_plan(snapshot.config, planned_rows),
+            entry.plan = (key, check_factors(study_plan(snapshot.config, planned_rows, parsers),
                                              frame.columns))
         plan = copy.copy(entry.plan[1])
         if not plan.kind and kind == "single":

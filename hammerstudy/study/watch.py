@@ -291,14 +291,17 @@ class StudyPlan:
 Planner = Callable[[str, Any, Any], tuple[int | None, int | None]]
 
 
-def study_plan(config: Mapping[str, Any], planner: Planner | None = None) -> StudyPlan:
+def study_plan(config: Mapping[str, Any], planner: Planner | None = None,
+               parsers: Mapping[str, Callable[[Any, str], Any]] | None = None) -> StudyPlan:
     """The plan of the study whose configuration is ``config`` (a store's
     ``config_yaml``, :attr:`StoreSnapshot.config`). The study file is looked up by its
     ``study.design`` name among the package's study files (or as the path it was given);
     a study file that cannot be found, or whose factors no longer match, leaves the
     factors and the planned rows unknown and says so in ``note``. ``planner`` (the
     study kinds', which the app hands in) gives the planned rows and their blocks;
-    without it they stay unknown."""
+    without it they stay unknown. ``parsers`` read the study-file fields of a kind's own
+    (a comparison's ``variants``: the kinds', which the app hands in too); without them
+    a study file with such a field is not read here."""
     from .settings import StudySettings
     from .study_file import load_study_file
 
@@ -312,7 +315,7 @@ def study_plan(config: Mapping[str, Any], planner: Planner | None = None) -> Stu
     if not design:
         return StudyPlan(kind, None, settings=study, note="no study file named")
     try:
-        study_file = load_study_file(design)
+        study_file = load_study_file(design, parsers=parsers)
     except ValueError as error:
         return StudyPlan(kind, None, settings=study,
                          note=f"study file {design!r} not found here ({_first(error)})")
