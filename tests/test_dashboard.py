@@ -279,6 +279,24 @@ def test_the_plan_of_a_sobol_study_is_its_design_size(tmp_path):
     assert study_plan({}).kind == "" and study_plan({}).planned is None
 
 
+def test_the_plan_of_a_comparison_is_its_samples_times_its_variants():
+    """glove_push at study.n=16: 16 samples under each of its 2 variants, in blocks of
+    one sample (its variants); its variants read, in the study file's order, with the
+    kinds' parsers (without them the file's own field is refused: no plan)."""
+    from hammerstudy.kinds import registered
+
+    parsers = {f: parse for k in registered() for f, parse in k.parsers.items()}
+    import yaml
+
+    sobol = yaml.safe_load(CONFIG_YAML)["study"]
+    config = {"study": {**sobol, "kind": "compare", "design": "glove_push", "n": 16}}
+    plan = study_plan(config, planned_rows, parsers)
+    assert (plan.kind, plan.planned, plan.block) == ("compare", 32, 2)
+    assert [v.name for v in plan.study_file.own["variants"]] == ["bare hand",
+                                                                 "air-bladder glove"]
+    assert study_plan(config, planned_rows).planned is None
+
+
 @pytest.mark.parametrize("age, planned, state", [
     (QUIET_S - 5, 44, RUNNING), (QUIET_S + 5, 44, STOPPED), (QUIET_S + 5, None, FINISHED),
     (QUIET_S - 5, 10, FINISHED), (QUIET_S - 5, None, RUNNING)])
