@@ -254,3 +254,67 @@ def test_every_sample_runs_under_every_variant_with_its_values(tmp_path):
     assert first["cfg.tool.mass_striker_kg"].tolist() == pytest.approx(
         [r["tool.mass_striker_kg"] for r in drawn], rel=1e-12)
     assert first["group.hav"].tolist() == [r["hav"] for r in drawn]
+
+
+def test_the_issues_glove_push_table_is_found_by_the_report(tmp_path):
+    """The comparison report on rows made to give issue 25's table (64 samples, 32 at
+    each push; P(A(8) > 5) bare/glove 0.94/0.44 at 50 N and 0.00/0.69 at 75 N): its
+    breakdown by option shows the four probabilities, and its verdict says that the
+    glove's effect reverses with the push force, which the overall difference (paired)
+    averages away."""
+    from hammerstudy.report.compare import write_comparison_report
+    from hammerstudy.study.compare import ComparisonPlan, ComparisonRun, parse_variants
+    from hammerstudy.study.distributions import parse_uncertain_factor, sample_uncertain
+    from hammerstudy.study.settings import StudySettings
+    from hammerstudy.study.study_file import load_study_file
+
+    study = tmp_path / "glove.yaml"
+    study.write_text("description: issue 25's table\noutputs: [a8_m_s2]\nvariants:\n"
+                     "  bare hand: [glove=none]\n  air-bladder glove: [glove=dong_air_bladder]\n"
+                     "factors:\n  hav: {distribution: discrete, options: "
+                     "{adewusi_6dof_p50: 0.5, adewusi_6dof_p75: 0.5}}\n")
+    study_file = load_study_file(str(study), parsers={"variants": parse_variants})
+    hav = parse_uncertain_factor("hav", study_file.factors["hav"],
+                                 nominal="adewusi_6dof_p75", is_group=True, where="test")
+    sample = sample_uncertain([hav], 64, 3)
+    push = np.array([r["hav"] for r in sample.rows])
+    assert (push == "adewusi_6dof_p50").sum() == 32
+    exceeding = {("bare hand", "adewusi_6dof_p50"): 30, ("air-bladder glove",
+                                                         "adewusi_6dof_p50"): 14,
+                 ("bare hand", "adewusi_6dof_p75"): 0, ("air-bladder glove",
+                                                        "adewusi_6dof_p75"): 22}
+    rows = []
+    for (variant, option), k in exceeding.items():
+        for rank, s in enumerate(np.flatnonzero(push == option)):
+            a8 = 6.0 if rank < k else 4.0
+            rows.append({"status": "ok", "sample_index": int(s), "variant": variant,
+                         "a8_m_s2": a8, "a8_m_s2_ci95": 0.01,
+                         "handle_acc_hw_rms_m_s2": a8 * 2 ** 0.5,
+                         "time_to_action_value_h": 8 * (2.5 / a8) ** 2,
+                         "time_to_limit_value_h": 8 * (5.0 / a8) ** 2,
+                         "cfg.exposure.axis_factor": 1.0, "regime": "working",
+                         "orbit": "periodic", "wall_time_s": 0.1, "group.hav": option})
+    frame = pd.DataFrame(rows)
+    settings = StudySettings(kind="compare", design=str(study), name="issue", n=64,
+                             second_order=False, levels=3, trajectories=4, seed=3, n_jobs=1,
+                             num_resamples=100, conf_level=0.95, impute="none",
+                             store_dir=str(tmp_path), progress=False, executor="loky",
+                             dask_address="", trials=0, optuna_storage="")
+    plan = ComparisonPlan((hav,), study_file.own["variants"], {})
+    root = tmp_path / "issue"
+    root.mkdir()
+    text = write_comparison_report(ComparisonRun("issue", root, settings, study_file, plan,
+                                                 sample, frame)).read_text()
+    verdict = text[text.index("## Verdict"):text.index("## Variants")]
+    assert "it reverses with another factor" in verdict, verdict
+    assert ("**Air-bladder glove against bare hand: its effect on P(A(8) > 5 m/s²) "
+            "reverses with hand-arm model (`hav`):**") in verdict
+    assert "0.94 → 0.44" in verdict and "0.00 → 0.69" in verdict
+    assert "which averages the reversal away" in verdict
+    breakdown = text[text.index("## Breakdown by option"):text.index("## Effects that")]
+    for option, variant, p in (("50 N push", "bare hand", "0.94"),
+                               ("50 N push", "air-bladder glove", "0.44"),
+                               ("75 N push (reference)", "bare hand", "0.00"),
+                               ("75 N push (reference)", "air-bladder glove", "0.69")):
+        line = next(x for x in breakdown.splitlines() if option in x and f"| {variant} |" in x)
+        assert line.split("|")[-2].strip().startswith(p), line
