@@ -318,3 +318,28 @@ def test_the_issues_glove_push_table_is_found_by_the_report(tmp_path):
                                ("75 N push (reference)", "air-bladder glove", "0.69")):
         line = next(x for x in breakdown.splitlines() if option in x and f"| {variant} |" in x)
         assert line.split("|")[-2].strip().startswith(p), line
+
+
+@pytest.mark.slow
+def test_rows_are_bit_identical_whatever_the_worker_count(tmp_path):
+    """The same comparison on one worker and on two: every stored row's metrics, keyed by
+    variant and sample index, equal bit for bit."""
+    from conftest import run_main
+
+    study = tmp_path / "pair.yaml"
+    study.write_text(_BAD_BASE + "variants:\n  bare: [glove=none]\n"
+                     "  glove: [glove=dong_air_bladder]\n" + _FACTORS)
+    frames = []
+    for jobs in (1, 2):
+        store = tmp_path / f"store{jobs}"
+        done = run_main("hammerstudy", ["study=compare", f"study.design={study}", "study.n=8",
+                                        "study.name=pair", f"study.store_dir={store}",
+                                        "study.progress=false", f"study.n_jobs={jobs}",
+                                        f"hydra.run.dir={tmp_path / f'run{jobs}'}"])
+        assert done.returncode == 0, done.stdout + done.stderr
+        frames.append(RunStore(store / "pair").read().set_index(["variant", "sample_index"])
+                      .sort_index())
+    one, two = frames
+    assert len(one) == 16 and list(one.index) == list(two.index)
+    for column in ("run_id", "a8_m_s2", "handle_acc_hw_rms_m_s2", "cfg.tool.mass_striker_kg"):
+        assert one[column].tolist() == two[column].tolist(), column
