@@ -743,7 +743,8 @@ def test_shipped_study_files_pass_their_own_kind(tmp_path):
                          ("morris", "design_sensitivity"),
                          ("optimize", "design_optimization"),
                          ("calibrate", "thesis_calibration"),
-                         ("calibrate", "lab_handle_calibration")):
+                         ("calibrate", "lab_handle_calibration"),
+                         ("compare", "glove_push")):
         precheck([f"study={kind}", f"study.design={design}",
                   f"study.store_dir={tmp_path}/studies"], multirun=False)
     for hav in ("none", "reynolds_soedel_1dof", "iso10068_4dof", "adewusi_6dof_p50",
