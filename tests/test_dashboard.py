@@ -279,6 +279,24 @@ def test_the_plan_of_a_sobol_study_is_its_design_size(tmp_path):
     assert study_plan({}).kind == "" and study_plan({}).planned is None
 
 
+def test_the_plan_of_a_comparison_is_its_samples_times_its_variants():
+    """glove_push at study.n=16: 16 samples under each of its 2 variants, in blocks of
+    one sample (its variants); its variants read, in the study file's order, with the
+    kinds' parsers (without them the file's own field is refused: no plan)."""
+    from hammerstudy.kinds import registered
+
+    parsers = {f: parse for k in registered() for f, parse in k.parsers.items()}
+    import yaml
+
+    sobol = yaml.safe_load(CONFIG_YAML)["study"]
+    config = {"study": {**sobol, "kind": "compare", "design": "glove_push", "n": 16}}
+    plan = study_plan(config, planned_rows, parsers)
+    assert (plan.kind, plan.planned, plan.block) == ("compare", 32, 2)
+    assert [v.name for v in plan.study_file.own["variants"]] == ["bare hand",
+                                                                 "air-bladder glove"]
+    assert study_plan(config, planned_rows).planned is None
+
+
 @pytest.mark.parametrize("age, planned, state", [
     (QUIET_S - 5, 44, RUNNING), (QUIET_S + 5, 44, STOPPED), (QUIET_S + 5, None, FINISHED),
     (QUIET_S - 5, 10, FINISHED), (QUIET_S - 5, None, RUNNING)])
@@ -402,3 +420,30 @@ def test_exceedance_is_per_variant_when_the_rows_carry_one(tmp_path):
     assert panel["by_variant"] is True
     rows = rows_page(snapshot, plan, filters={"variant": "gloved"})
     assert rows["total"] == 4 and "variant" in [c["column"] for c in rows["columns"]]
+
+
+def test_a_comparison_shows_the_reports_paired_differences(tmp_path):
+    """The comparison panel is the report's pair analysis of the rows stored so far:
+    the paired mean difference of A(8) is the mean of the per-sample differences
+    (computed here), and the exceedance counts are each variant's."""
+    from hammerstudy.report.live import ANALYSES, comparison_panel
+
+    a8 = {"bare hand": [3.0, 4.0, 5.5, 6.0], "glove": [2.5, 4.2, 5.0, 5.1]}
+    records = []
+    for k, (variant, values) in enumerate(a8.items()):
+        for i, value in enumerate(values):
+            records.append(record_from_result(_result(1300.0 + 10 * i + k, value),
+                                              study_id="c", sample_index=i))
+            records[-1].update(a8_m_s2=value, variant=variant)
+    RunStore(tmp_path / "c").write_part(records)
+    snapshot = LiveStore(tmp_path / "c").snapshot()
+    plan = study_plan({})
+    panel = comparison_panel(snapshot.frame, plan)
+    (a8_row,) = [d for d in panel["differences"] if d["metric"] == "a8_m_s2"]
+    assert (a8_row["reference"], a8_row["other"], a8_row["pairs"]) == ("bare hand", "glove", 4)
+    expected = sum(g - b for g, b in zip(a8["glove"], a8["bare hand"], strict=True)) / 4
+    assert a8_row["paired"]["estimate"] == pytest.approx(expected)
+    assert a8_row["share_less"]["p"] == pytest.approx(3 / 4)
+    limit = [e for e in panel["events"] if "> 5" in e["event"]][0]
+    assert limit["paired"]["estimate"] == pytest.approx(1 / 4 - 2 / 4)
+    assert comparison_panel in ANALYSES["compare"]

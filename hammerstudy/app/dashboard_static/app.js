@@ -268,11 +268,39 @@ function exceedancePanel(p) {
   return el("table", {id: "exceedance-table"},
     el("tr", {}, [p.by_variant ? "variant" : null, "event", "rows", "probability", `${Math.round(100 * p.conf_level)} % interval`,
       "bounds over all rows", "undecided"].filter(h => h).map(h => el("th", {text: h}))),
-    p.events.map(e => el("tr", {}, p.by_variant ? el("td", {text: e.variant}) : null,
+    p.events.map(e => el("tr", {"data-variant": e.variant || "", "data-threshold": e.threshold,
+        "data-exceeding": e.exceeding,
+        "data-p": e.p, "data-low": e.low, "data-high": e.high},
+      p.by_variant ? el("td", {text: e.variant}) : null,
       el("td", {text: e.event}), el("td", {class: "num", text: `${e.exceeding} of ${e.ran}`}),
       el("td", {class: "num", text: pct(e.p)}), el("td", {class: "num", text: `${pct(e.low)} – ${pct(e.high)}`}),
       el("td", {class: "num", text: `${pct(e.bound_low)} – ${pct(e.bound_high)}`}),
       el("td", {class: "num", text: e.undecided}))));
+}
+
+function comparisonPanel(p) {
+  const ci = d => d.estimate === null ? "—" : `${num(d.estimate, 3)} [${num(d.low, 3)}, ${num(d.high, 3)}]`;
+  const level = `${Math.round(100 * p.conf_level)} %`;
+  return el("div", {},
+    el("p", {class: "muted", text: "Every sample runs under every variant: the paired difference (the same samples) " +
+      "beside the interval two separate studies of the same size would give."}),
+    el("table", {id: "comparison-table"},
+      el("tr", {}, ["difference", "metric", "pairs", `paired [${level}]`, `two separate studies [${level}]`,
+        "share of samples lower"].map(h => el("th", {text: h}))),
+      p.differences.map(d => el("tr", {"data-metric": d.metric, "data-reference": d.reference, "data-other": d.other,
+          "data-paired": d.paired.estimate, "data-paired-low": d.paired.low, "data-paired-high": d.paired.high,
+          "data-unpaired-low": d.unpaired.low, "data-unpaired-high": d.unpaired.high},
+        el("td", {text: `${d.other} − ${d.reference}`}), el("td", {text: d.label}),
+        el("td", {class: "num", text: d.pairs}), el("td", {class: "num", text: ci(d.paired)}),
+        el("td", {class: "num", text: ci(d.unpaired)}),
+        el("td", {class: "num", text: `${pct(d.share_less.p)} (${pct(d.share_less.low)} – ${pct(d.share_less.high)})`})))),
+    el("table", {id: "comparison-events"},
+      el("tr", {}, ["difference", "event", "pairs", `paired [${level}]`, `two separate studies [${level}]`]
+        .map(h => el("th", {text: h}))),
+      p.events.map(e => el("tr", {},
+        el("td", {text: `${e.other} − ${e.reference}`}), el("td", {text: e.event}),
+        el("td", {class: "num", text: e.pairs}), el("td", {class: "num", text: ci(e.paired)}),
+        el("td", {class: "num", text: ci(e.unpaired)})))));
 }
 
 function regimeMapPanel(p) {
@@ -305,6 +333,7 @@ function regimeMapPanel(p) {
 
 const PANELS = {sobol: ["Sobol' indices", sobolPanel], morris: ["Morris screening", morrisPanel],
   pareto: ["Pareto front", paretoPanel], exceedance: ["Probability of exceeding the EU exposure values", exceedancePanel],
+  comparison: ["Paired differences of the variants", comparisonPanel],
   regime_map: ["Regime map", regimeMapPanel]};
 
 function renderAnalysis(a) {
