@@ -213,9 +213,10 @@ def test_an_interrupt_is_one_line_and_a_resume_runs_only_the_missing_rows(
     "hammerstudy.study.sobol_estimators", fromlist=["ESTIMATORS"]).ESTIMATORS))
 def test_every_sobol_estimator_finds_the_ishigami_indices(name):
     """Every ``study.estimator`` recovers the closed-form indices of Ishigami's function
-    (Ishigami & Homma 1990; ``ISHIGAMI_ANALYTIC``) within 0.05 from 1024 base samples,
-    each inside its own confidence interval widened by that tolerance, and gives a
-    convergence curve that ends at its estimate."""
+    (Ishigami & Homma 1990; ``ISHIGAMI_ANALYTIC``) within 0.05 from its base samples
+    (Jansen's 1024, the expansion's 128: it needs far fewer), each inside its own
+    confidence interval widened by that tolerance, and gives a convergence curve that
+    ends at its estimate."""
     import numpy as np
 
     from hammerstudy.study.design import Factor
@@ -224,18 +225,20 @@ def test_every_sobol_estimator_finds_the_ishigami_indices(name):
 
     estimator = ESTIMATORS[name]
     factors = [Factor(f"x{i}", *ISHIGAMI_BOUNDS) for i in (1, 2, 3)]
-    problem, _, rows = estimator.sample(factors, 1024, 7, second_order=False)
+    n = {"pce": 128}.get(name, 1024)
+    problem, samples, rows = estimator.sample(factors, n, 7, second_order=False)
     y = ishigami(np.array([[r["x1"], r["x2"], r["x3"]] for r in rows]))
     indices = estimator.analyze(problem, {"y": y}, second_order=False, num_resamples=200,
-                                conf_level=0.95, seed=0, impute=None)["y"]
+                                conf_level=0.95, seed=0, impute=None, samples=samples)["y"]
     for i, factor in enumerate(("x1", "x2", "x3")):
         for what in ("S1", "ST"):
             value = float(indices.table.loc[factor, what])
             exact = ISHIGAMI_ANALYTIC[what][i]
             assert value == pytest.approx(exact, abs=0.05), (what, factor)
             assert abs(value - exact) <= indices.table.loc[factor, f"{what}_conf"] + 0.05
-    curve = estimator.convergence(problem, y, [256, 1024], seed=0, second_order=False)
-    last = curve[curve["n"] == 1024].set_index("factor")
+    curve = estimator.convergence(problem, y, [n // 4, n], seed=0, second_order=False,
+                                  samples=samples)
+    last = curve[curve["n"] == n].set_index("factor")
     assert last["ST"].to_dict() == pytest.approx(indices.table["ST"].to_dict(), abs=0.02)
 
 

@@ -20,11 +20,13 @@ import numpy as np
 from ..sim.catalogue import known_metrics
 from ..study.execute import DesignRun, failure_summary
 from ..study.sensitivity import FailedRowsError, analyze_morris
-from ..study.sobol_estimators import DEFAULT_ESTIMATOR, ESTIMATORS, SobolEstimator
+from ..study.sobol_estimators import DEFAULT_ESTIMATOR, ESTIMATORS, Pce, SobolEstimator
 from .common import REGIME_NAMES, check_metrics, column_label
 from .grid import write_grid_report
 from .morris import write_morris_report
 from .sobol import write_sobol_report
+from .sobol_pce import write_pce_sobol_report
+from .sobol_verdict import MAX_HALF_WIDTH
 
 __all__ = ["write_grid_design_report", "write_morris_design_report",
            "write_sobol_design_report", "EXTRA_OUTPUTS"]
@@ -171,14 +173,21 @@ def write_sobol_design_report(run: DesignRun, estimator: SobolEstimator | None =
     unless ``study.impute`` says how to fill them."""
     estimator = estimator or ESTIMATORS[DEFAULT_ESTIMATOR]
     study = run.settings
-    inputs = _inputs(run, need_finite=True, weak_kept=_WEAK_KEPT_ANALYSED.format(
-        see="the regime map and the conditional indices"))
+    # the expansion is fitted to the rows that ran: an extra output with failed rows is
+    # analysed too
+    inputs = _inputs(run, need_finite=not isinstance(estimator, Pce),
+                     weak_kept=_WEAK_KEPT_ANALYSED.format(
+                         see="the regime map and the conditional indices"))
     values = _values(run, inputs.outputs)
+    classes = {c: run.frame[c].to_numpy(dtype=object) for c in ("regime", "orbit")
+               if c in run.frame.columns}
     try:
         results = estimator.analyze(run.problem, values, second_order=study.second_order,
                                     num_resamples=study.num_resamples,
                                     conf_level=study.conf_level, seed=study.seed,
-                                    impute=inputs.impute)
+                                    impute=inputs.impute, samples=run.samples,
+                                    classes=classes, target_half_width=MAX_HALF_WIDTH,
+                                    n_jobs=study.n_jobs)
     except ValueError as error:
         raise ValueError(
             f"Sobol analysis of {run.study_id} refused: {_reason(error)} "
@@ -186,6 +195,12 @@ def write_sobol_design_report(run: DesignRun, estimator: SobolEstimator | None =
             "keeps the others), or set study.impute=mean|median; the rows are in "
             f"{run.store.results_path}"
         ) from error
+    if isinstance(estimator, Pce):
+        return write_pce_sobol_report(
+            run.root, results, title=f"Sobol' indices (polynomial chaos): "
+            f"{run.study_file.description}", study_id=run.study_id, seed=study.seed,
+            n_failed=inputs.failed, factors=run.factors, extra_lines=inputs.extra,
+            frame=run.frame, description=run.study_file.description)
     curves = {}
     ns = _convergence_ns(study.n)
     if ns:

@@ -14,6 +14,9 @@ Sampling schemes
   analysed with the Saltelli et al. (2010) / Jansen (1999) estimators in
   :mod:`hammerstudy.study.sensitivity`. Drawn with :func:`SALib.sample.sobol.sample`
   (the successor of the deprecated ``SALib.sample.saltelli``).
+* :func:`sobol_points_design` — ``N`` points of a scrambled Sobol' sequence, the
+  rows of a surrogate's fit (``study.estimator=pce``:
+  :mod:`hammerstudy.study.chaos_sobol`).
 * :func:`morris_design` — Morris (1991) one-at-a-time elementary-effect trajectories,
   ``r (D + 1)`` rows, for cheap screening before a Sobol' study.
 
@@ -54,6 +57,7 @@ __all__ = [
     "problem_from_factors",
     "grid_design",
     "sobol_design",
+    "sobol_points_design",
     "morris_design",
     "samples_to_rows",
     "row_overrides",
@@ -297,6 +301,32 @@ def sobol_design(
         seed=int(seed),
     )
     problem.update(calc_second_order=bool(calc_second_order), n=n, seed=int(seed))
+    return problem, samples, samples_to_rows(factors, samples)
+
+
+def sobol_points_design(
+    factors: Sequence[Factor], n: int, seed: int
+) -> tuple[dict[str, Any], np.ndarray, list[dict[str, float]]]:
+    """``n`` points (a power of two, so they stay balanced) of a scrambled Sobol' (2001)
+    sequence over the factors' sampling-space bounds (:func:`scipy.stats.qmc.Sobol`,
+    Owen scrambling seeded by ``seed``): one row per point, a sample of the factors'
+    uniform distributions spread more evenly than a random one.
+
+    Returns ``(problem, samples, rows)`` like :func:`sobol_design` (the problem with
+    ``n`` and ``seed``). Same ``seed`` → identical design."""
+    from scipy.stats import qmc
+
+    factors = _check_factors(factors)
+    n = check_power_of_two(n, "n")
+    check_design_size(n, f"N = {n} points over {len(factors)} factors")
+    if isinstance(seed, bool) or not isinstance(seed, int | np.integer):
+        raise ValueError(f"seed must be an integer, got {seed!r}")
+    problem = problem_from_factors(factors)
+    unit = qmc.Sobol(len(factors), scramble=True, seed=int(seed)).random(n)
+    low = np.array([f.bounds[0] for f in factors])
+    high = np.array([f.bounds[1] for f in factors])
+    samples = low + unit * (high - low)
+    problem.update(n=n, seed=int(seed))
     return problem, samples, samples_to_rows(factors, samples)
 
 

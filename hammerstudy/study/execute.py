@@ -31,6 +31,7 @@ from .session import (
     one_per_sample,
 )
 from .settings import StudySettings
+from .sobol_estimators import DEFAULT_ESTIMATOR
 from .store import RunStore
 from .study_file import StudyFile, typed_row
 
@@ -83,6 +84,11 @@ def study_id_of(settings: StudySettings, study_file: StudyFile, case: Case,
     text = json.dumps(
         {
             "design": {f: getattr(settings, f) for f in DESIGN_FIELDS},
+            # another estimator samples another design of the same study.n; the
+            # default's ids stay as they were
+            **({"estimator": settings.estimator}
+               if settings.kind == "sobol" and settings.estimator != DEFAULT_ESTIMATOR
+               else {}),
             "config": case.model_config(),
             "base": list(base_overrides),
             "file": study_file.text,

@@ -5,10 +5,12 @@ cannot be trusted.
 Two candidates are fitted to the (log of a positive) output over the standardised
 inputs, and the one with the smaller k-fold cross-validated error is kept:
 
-* **polynomial chaos** — a least-squares expansion in probabilists' Hermite
-  polynomials of total degree 1-3 (the degree chosen by the same cross-validation,
-  at most one term per three rows), the regression form of a polynomial chaos
-  expansion (Blatman & Sudret 2011);
+* **polynomial chaos** — the project's one sparse expansion (:mod:`hammerstudy.study.
+  chaos`, OpenTURNS: hyperbolic truncation, least-angle regression, the degree by the
+  corrected leave-one-out error; Blatman & Sudret 2011) in Hermite polynomials of the
+  standardised inputs (a regression basis: the inputs' own distributions need not be
+  normal, and a group's option is a 0/1 column); its cross-validation repeats the LARS
+  selection without each fold at the degree chosen over every row;
 * **Gaussian process** — scikit-learn's :class:`~sklearn.gaussian_process.
   GaussianProcessRegressor` with an anisotropic Matérn 5/2 kernel and a fitted white
   noise term (a chaotic row is a long-run mean with an error, not an exact value),
@@ -33,7 +35,7 @@ References
 
 from __future__ import annotations
 
-import itertools
+import functools
 import math
 import warnings
 from collections.abc import Callable
@@ -42,6 +44,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from sklearn.exceptions import ConvergenceWarning
 
+from .chaos import CV_FOLDS, Marginal, fit_chaos, fold_indices
+from .chaos_sobol import MAX_NOT_WORKING_SHARE, MIN_CV_R2
 from .uncertainty_analysis import PROBABILITY_ABS_TOLERANCE
 
 __all__ = [
@@ -56,47 +60,24 @@ __all__ = [
     "GP_MAX_ROWS",
 ]
 
-#: The surrogate is not trusted when more rows than this share are not `working`.
-MAX_NOT_WORKING_SHARE = 0.05
-#: ... nor when its cross-validated R² is below this.
-MIN_CV_R2 = 0.9
-CV_FOLDS = 5
+# The surrogate is not trusted when more rows than MAX_NOT_WORKING_SHARE are not
+# `working`, nor when its cross-validated R² is below MIN_CV_R2: the thresholds of the
+# Sobol' estimator's expansion (hammerstudy.study.chaos_sobol), one value each; and
+# CV_FOLDS its folds (hammerstudy.study.chaos).
 CANDIDATES = ("polynomial chaos", "Gaussian process")
-_MAX_DEGREE = 3
 
 
-def _multi_indices(dimensions: int, degree: int) -> list[tuple[int, ...]]:
-    """The exponents of every term of total degree <= ``degree``."""
-    out = []
-    for total in range(degree + 1):
-        for combo in itertools.combinations_with_replacement(range(dimensions), total):
-            exponents = [0] * dimensions
-            for j in combo:
-                exponents[j] += 1
-            out.append(tuple(exponents))
-    return out
+def _polynomial_chaos(z: np.ndarray, y: np.ndarray, seed: int,  # noqa: ARG001
+                      degree: int | None = None):
+    """The sparse expansion of :mod:`~hammerstudy.study.chaos` over the standardised
+    inputs, in Hermite polynomials (a standard normal marginal per input): the degree
+    by its corrected leave-one-out error unless ``degree`` is given."""
+    expansion = fit_chaos(z, y, _hermite_marginals(z.shape[1]), degree=degree)
+    return expansion.predict
 
 
-def _hermite_basis(z: np.ndarray, terms: list[tuple[int, ...]]) -> np.ndarray:
-    """The probabilists' Hermite products of ``terms`` at the standardised ``z``."""
-    from numpy.polynomial.hermite_e import hermevander
-
-    degree = max(max(t) for t in terms)
-    vander = [hermevander(z[:, j], degree) for j in range(z.shape[1])]
-    basis = np.ones((z.shape[0], len(terms)))
-    for i, term in enumerate(terms):
-        for j, power in enumerate(term):
-            if power:
-                basis[:, i] *= vander[j][:, power]
-    return basis
-
-
-def _polynomial(degree: int) -> Callable:
-    def fit(z: np.ndarray, y: np.ndarray, seed: int):  # noqa: ARG001 - same signature
-        terms = _multi_indices(z.shape[1], degree)
-        coefficients, *_ = np.linalg.lstsq(_hermite_basis(z, terms), y, rcond=None)
-        return lambda znew: _hermite_basis(znew, terms) @ coefficients
-    return fit
+def _hermite_marginals(dimensions: int) -> tuple[Marginal, ...]:
+    return (Marginal("normal", 0.0, 1.0),) * dimensions
 
 
 #: The Gaussian process is fitted to at most this many rows (the first of the fitted
@@ -119,14 +100,10 @@ def _gaussian_process(z: np.ndarray, y: np.ndarray, seed: int):
     return model.predict
 
 
-def _folds(n: int, k: int, seed: int) -> list[np.ndarray]:
-    return np.array_split(np.random.default_rng(seed).permutation(n), k)
-
-
 def _cv_predictions(fit: Callable, z: np.ndarray, y: np.ndarray, seed: int) -> np.ndarray:
     """Out-of-fold predictions of ``fit`` (k-fold cross-validation)."""
     out = np.empty_like(y)
-    for test in _folds(len(y), CV_FOLDS, seed):
+    for test in fold_indices(len(y), CV_FOLDS, seed):
         train = np.setdiff1d(np.arange(len(y)), test)
         out[test] = fit(z[train], y[train], seed)(z[test])
     return out
@@ -148,7 +125,7 @@ class Surrogate:
     #: predictions
     cv_targets: np.ndarray = field(repr=False)
     cv_predictions: np.ndarray = field(repr=False)
-    #: the cross-validated RMSE of every candidate (polynomial chaos: the best degree)
+    #: the cross-validated RMSE of every candidate
     candidates: dict[str, float] = field(default_factory=dict)
     rows: int = 0
 
@@ -201,15 +178,11 @@ def _fit_surrogate(X: np.ndarray, y: np.ndarray, seed: int) -> Surrogate:
         return float(np.sqrt(np.mean((pred - y) ** 2)))
 
     fits: dict[str, tuple[Callable, np.ndarray]] = {}
-    best_poly = None
-    for degree in range(1, _MAX_DEGREE + 1):
-        if len(_multi_indices(z.shape[1], degree)) * 3 > len(y):
-            break
-        cv = _cv_predictions(_polynomial(degree), z, target, seed)
-        if best_poly is None or rmse_of(cv) < rmse_of(best_poly[1]):
-            best_poly = (_polynomial(degree), cv)
-    if best_poly is not None:
-        fits["polynomial chaos"] = best_poly
+    # the degree the corrected leave-one-out error chose over every row; each fold
+    # repeats the LARS selection at that degree
+    degree = fit_chaos(z, target, _hermite_marginals(z.shape[1])).degree
+    chaos = functools.partial(_polynomial_chaos, degree=degree)
+    fits["polynomial chaos"] = (chaos, _cv_predictions(chaos, z, target, seed))
     with warnings.catch_warnings():
         # the optimiser's convergence notes on a CV fold are not the user's concern: the
         # cross-validated error below is the measure of the fit
