@@ -148,12 +148,40 @@ def _rows(store: Path) -> pd.DataFrame:
     return frame.drop_duplicates("sample_index", keep="last").sort_values("sample_index")
 
 
-def compare(pce_store: Path, saltelli_store: Path, n: int, seed: int) -> None:
-    from hammerstudy.study.sensitivity import analyze_sobol
+def _refit(pce_store: Path) -> pd.DataFrame:
+    """The expansion's S1/ST (no intervals) of the target metrics, from the rows; the
+    factors are the store's ``cfg.*`` columns the rows vary, each uniform over the
+    range its rows span (a study file without log-scaled factors)."""
+    from hammerstudy.study.chaos import Marginal, fit_chaos
 
-    pce = pd.read_csv(pce_store / "sobol_indices.csv")
-    pce = pce[pce["rows"] == "all"].set_index(["metric", "factor"])
-    names = list(dict.fromkeys(pce.index.get_level_values("factor")))
+    rows = _rows(pce_store)
+    cols = [c for c in rows.columns if c.startswith("cfg.")
+            and pd.api.types.is_numeric_dtype(rows[c]) and rows[c].nunique() > len(rows) // 2]
+    X = rows[cols].to_numpy(dtype=float)
+    marginals = [Marginal("uniform", float(lo), float(hi))
+                 for lo, hi in zip(X.min(axis=0), X.max(axis=0), strict=True)]
+    records = []
+    for m in TARGET_METRICS:
+        y = rows[m].to_numpy(dtype=float)
+        ok = np.isfinite(y)
+        first, total = fit_chaos(X[ok], y[ok], marginals).sobol()
+        for c, s1, st in zip(cols, first, total, strict=True):
+            records.append({"metric": m, "factor": c.removeprefix("cfg."), "S1": s1, "ST": st,
+                            "ST_low": np.nan, "ST_high": np.nan})
+    return pd.DataFrame(records).set_index(["metric", "factor"])
+
+
+def compare(pce_store: Path, saltelli_store: Path, n: int, seed: int, design: str) -> None:
+    from hammerstudy.study.sensitivity import analyze_sobol
+    from hammerstudy.study.study_file import load_study_file
+
+    if (pce_store / "sobol_indices.csv").is_file():
+        pce = pd.read_csv(pce_store / "sobol_indices.csv")
+        pce = pce[pce["rows"] == "all"].set_index(["metric", "factor"])
+    else:  # a store whose report is not written yet: the expansions' point estimates
+        pce = _refit(pce_store)
+    # the Saltelli design's columns come in the study file's order
+    names = list(load_study_file(design).factors)
     rows = _rows(saltelli_store)
     need = n * (len(names) + 2)
     if (rows["sample_index"].to_numpy()[:need] != np.arange(need)).any() or len(rows) < need:
@@ -202,11 +230,12 @@ def main() -> None:
     c.add_argument("--saltelli", type=Path, required=True, help="a Saltelli store")
     c.add_argument("--n", type=int, default=1024, help="Saltelli base samples to use")
     c.add_argument("--seed", type=int, default=20141)
+    c.add_argument("--design", default="design_sensitivity", help="the stores' study file")
     args = parser.parse_args()
     if args.what == "ishigami":
         ishigami_bench()
     else:
-        compare(args.pce, args.saltelli, args.n, args.seed)
+        compare(args.pce, args.saltelli, args.n, args.seed, args.design)
 
 
 if __name__ == "__main__":

@@ -18,6 +18,8 @@ rows are another design than Saltelli's of the same ``study.n``.
 
 from __future__ import annotations
 
+import logging
+import time
 from abc import ABC, abstractmethod
 from collections.abc import Mapping, Sequence
 from typing import Any, ClassVar
@@ -25,6 +27,7 @@ from typing import Any, ClassVar
 import numpy as np
 import pandas as pd
 
+from .chaos import CV_FOLDS
 from .design import Factor, sobol_block_size, sobol_design, sobol_points_design
 from .sensitivity import SobolIndices, analyze_sobol, convergence
 
@@ -105,6 +108,8 @@ class Jansen(SobolEstimator):
         return convergence(problem, y, ns, seed=seed, calc_second_order=second_order)
 
 
+log = logging.getLogger("hammerstudy")
+
 #: The bootstrap of an expansion refits it (LARS included) once per resample, about a
 #: second for 256 rows of 9 factors: at most this many resamples, whatever
 #: ``study.num_resamples`` (1000 by default, sized for Jansen's cheap bootstrap) says.
@@ -147,11 +152,19 @@ class Pce(SobolEstimator):
 
         self.check(second_order=second_order, impute=impute)
         resamples = min(int(num_resamples), MAX_PCE_RESAMPLES)
-        return {m: chaos_sobol(m, problem, _rows_of(samples, y, m), y,
-                               classes=classes, target_half_width=target_half_width,
-                               num_resamples=resamples, conf_level=conf_level, seed=seed,
-                               n_jobs=n_jobs)
-                for m, y in values.items()}
+        out = {}
+        for k, (m, y) in enumerate(values.items(), start=1):
+            # minutes per metric on a loaded machine: say where it is
+            log.info("polynomial chaos: metric %d of %d (%s): expansion, %d-fold "
+                     "cross-validation, %d bootstrap refits", k, len(values), m, CV_FOLDS,
+                     resamples)
+            start = time.perf_counter()
+            out[m] = chaos_sobol(m, problem, _rows_of(samples, y, m), y, classes=classes,
+                                 target_half_width=target_half_width,
+                                 num_resamples=resamples, conf_level=conf_level, seed=seed,
+                                 n_jobs=n_jobs)
+            log.info("polynomial chaos: %s done in %.0f s", m, time.perf_counter() - start)
+        return out
 
     def convergence(self, problem, y, ns, *, seed, second_order, samples=None):
         """``S1``/``ST`` of the expansion fitted to the first ``n`` rows (the first
