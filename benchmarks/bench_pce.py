@@ -148,38 +148,44 @@ def _rows(store: Path) -> pd.DataFrame:
     return frame.drop_duplicates("sample_index", keep="last").sort_values("sample_index")
 
 
-def _refit(pce_store: Path) -> pd.DataFrame:
-    """The expansion's S1/ST (no intervals) of the target metrics, from the rows; the
-    factors are the store's ``cfg.*`` columns the rows vary, each uniform over the
-    range its rows span (a study file without log-scaled factors)."""
-    from hammerstudy.study.chaos import Marginal, fit_chaos
+def _refit(pce_store: Path, design: str) -> pd.DataFrame:
+    """The expansion's S1/ST (no intervals) of every metric of the study file and the
+    extra outputs, fitted to the store's rows over the study file's factors as the
+    estimator fits them."""
+    import hammerstudy as hs
+    from hammerstudy.study.chaos import fit_chaos
+    from hammerstudy.study.chaos_sobol import marginals_of
+    from hammerstudy.study.design import problem_from_factors
+    from hammerstudy.study.study_file import design_factors, load_study_file
 
+    study_file = load_study_file(design)
+    factors = design_factors(study_file, hs.default_case(list(study_file.overrides)))
+    problem = problem_from_factors(factors)
     rows = _rows(pce_store)
-    cols = [c for c in rows.columns if c.startswith("cfg.")
-            and pd.api.types.is_numeric_dtype(rows[c]) and rows[c].nunique() > len(rows) // 2]
-    X = rows[cols].to_numpy(dtype=float)
-    marginals = [Marginal("uniform", float(lo), float(hi))
-                 for lo, hi in zip(X.min(axis=0), X.max(axis=0), strict=True)]
+    X = rows[[f"cfg.{f.name}" for f in factors]].to_numpy(dtype=float)
+    X = np.column_stack([np.log10(X[:, i]) if f.scale == "log" else X[:, i]
+                         for i, f in enumerate(factors)])
     records = []
-    for m in TARGET_METRICS:
+    for m in (*study_file.outputs, "blow_energy_j", "impact_power_w"):
         y = rows[m].to_numpy(dtype=float)
         ok = np.isfinite(y)
-        first, total = fit_chaos(X[ok], y[ok], marginals).sobol()
-        for c, s1, st in zip(cols, first, total, strict=True):
-            records.append({"metric": m, "factor": c.removeprefix("cfg."), "S1": s1, "ST": st,
+        first, total = fit_chaos(X[ok], y[ok], marginals_of(problem)).sobol()
+        for f, s1, st in zip(factors, first, total, strict=True):
+            records.append({"metric": m, "factor": f.name, "S1": s1, "ST": st,
                             "ST_low": np.nan, "ST_high": np.nan})
     return pd.DataFrame(records).set_index(["metric", "factor"])
 
 
-def compare(pce_store: Path, saltelli_store: Path, n: int, seed: int, design: str) -> None:
+def compare(pce_store: Path, saltelli_store: Path, n: int, seed: int, design: str,
+            refit: bool = False) -> None:
     from hammerstudy.study.sensitivity import analyze_sobol
     from hammerstudy.study.study_file import load_study_file
 
-    if (pce_store / "sobol_indices.csv").is_file():
+    if (pce_store / "sobol_indices.csv").is_file() and not refit:
         pce = pd.read_csv(pce_store / "sobol_indices.csv")
         pce = pce[pce["rows"] == "all"].set_index(["metric", "factor"])
     else:  # a store whose report is not written yet: the expansions' point estimates
-        pce = _refit(pce_store)
+        pce = _refit(pce_store, design)
     # the Saltelli design's columns come in the study file's order
     names = list(load_study_file(design).factors)
     rows = _rows(saltelli_store)
@@ -231,11 +237,14 @@ def main() -> None:
     c.add_argument("--n", type=int, default=1024, help="Saltelli base samples to use")
     c.add_argument("--seed", type=int, default=20141)
     c.add_argument("--design", default="design_sensitivity", help="the stores' study file")
+    c.add_argument("--refit", action="store_true",
+                   help="fit the expansions again (point estimates) instead of reading the "
+                        "report's sobol_indices.csv")
     args = parser.parse_args()
     if args.what == "ishigami":
         ishigami_bench()
     else:
-        compare(args.pce, args.saltelli, args.n, args.seed, args.design)
+        compare(args.pce, args.saltelli, args.n, args.seed, args.design, args.refit)
 
 
 if __name__ == "__main__":

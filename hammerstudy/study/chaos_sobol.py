@@ -243,7 +243,7 @@ def _separating_factors(X: np.ndarray, mask: np.ndarray, names: Sequence[str],
 def saltelli_n_needed(expansion: ChaosExpansion, residuals: np.ndarray,
                       problem: Mapping[str, Any], *, target_half_width: float, seed: int,
                       probe_n: int = 1024, num_resamples: int = 200) -> int:
-    """The ``study.n`` at which Saltelli's estimators (``study.estimator=saltelli``)
+    """The ``study.n`` at which Saltelli's estimators (``study.estimator=jansen``)
     would give every S1 and ST of this metric a CI half-width of ``target_half_width``.
 
     The estimators run on a stand-in of the model, the expansion plus a residual drawn
