@@ -97,6 +97,21 @@ def test_the_bootstrap_does_not_depend_on_the_workers():
     pd.testing.assert_frame_equal(a.bounds, b.bounds, check_exact=True)
 
 
+def test_the_bootstrap_interval_covers_a_noisy_linear_model():
+    """y = x1 + x2 / 2 + noise (sd 0.1) over uniforms on [0, 1], 64 points: the model's
+    S1 are 0.8 and 0.2 (the noise is not a factor's); each percentile interval covers
+    them and is not a point (the residual bootstrap resamples the noise)."""
+    factors = [Factor("a", 0, 1), Factor("b", 0, 1)]
+    problem, samples, _ = sobol_points_design(factors, 64, 5)
+    y = samples[:, 0] + 0.5 * samples[:, 1] + np.random.default_rng(1).normal(0, 0.1, 64)
+    r = chaos_sobol("y", problem, samples, y, target_half_width=0.1, num_resamples=50,
+                    conditional=False)
+    for factor, exact in (("a", 0.8), ("b", 0.2)):
+        low, high = r.bounds.loc[factor, "S1_low"], r.bounds.loc[factor, "S1_high"]
+        assert low <= exact <= high, (factor, low, high)
+        assert high - low > 0.01
+
+
 # ------------------------------------------------------------------ trust rules
 def test_each_trust_threshold_on_each_side():
     """At the thresholds nothing is flagged; just past each, its code."""
