@@ -135,7 +135,8 @@ class ChaosSobolIndices(SobolIndices):
     ``bounds`` holds each index's interval (``S1_low, S1_high, ST_low, ST_high``: a
     percentile interval need not be symmetric about the estimate); ``rows_used`` the rows
     fitted (those with a finite value); ``not_working_share`` the share of the design's
-    rows that are not working (failed included); ``flags`` why it is not trusted (empty:
+    rows that are not working (failed included); ``jump_shares`` per class label its
+    :func:`regime_jumps` ``(share, concentration)``; ``flags`` why it is not trusted (empty:
     trusted), with ``saltelli_n`` the ``study.n`` Saltelli's estimator would need;
     ``conditional`` the same over the working rows alone (``None`` when every fitted row
     is working, or too few are)."""
