@@ -2,6 +2,7 @@
 closed forms and against Saltelli's estimators.
 
     python benchmarks/bench_pce.py ishigami            # the expansions on Ishigami's function
+    python benchmarks/bench_pce.py --smoke             # seconds: the same from 32 points
     python benchmarks/bench_pce.py compare --pce STORE --saltelli STORE [--n 256]
 
 ``ishigami``: the sparse expansion (:mod:`hammerstudy.study.chaos`, OpenTURNS) against
@@ -102,23 +103,23 @@ def _indices_of(predict, factors) -> tuple[np.ndarray, np.ndarray]:
     return r.loc[names, "S1"].to_numpy(), r.loc[names, "ST"].to_numpy()
 
 
-def ishigami_bench() -> None:
+def ishigami_bench(sizes: tuple[int, ...] = (64, 128, 256), test_points: int = 4096) -> None:
+    """The old and the sparse expansion on Ishigami's function from ``sizes`` points."""
     from hammerstudy.study.chaos import Marginal, fit_chaos
     from hammerstudy.study.design import Factor, sobol_points_design
     from hammerstudy.study.sensitivity import ISHIGAMI_ANALYTIC, ISHIGAMI_BOUNDS, ishigami
 
     factors = [Factor(f"x{i}", *ISHIGAMI_BOUNDS) for i in (1, 2, 3)]
     exact = np.array([ISHIGAMI_ANALYTIC["S1"], ISHIGAMI_ANALYTIC["ST"]])
-    test = np.random.default_rng(99).uniform(*ISHIGAMI_BOUNDS, size=(4096, 3))
+    test = np.random.default_rng(99).uniform(*ISHIGAMI_BOUNDS, size=(test_points, 3))
     y_test = ishigami(test)
 
     def r2(pred):
         return 1 - np.sum((pred - y_test) ** 2) / np.sum((y_test - y_test.mean()) ** 2)
 
     print(f"# Ishigami (a = 7, b = 0.1); load average {_common.load_average()}")
-    print("| points | expansion | R² (4096 fresh points) | fit time [s] | max |index - exact| |")
-    print("|---|---|---|---|---|")
-    for n in (64, 128, 256):
+    rows = []
+    for n in sizes:
         _, X, _ = sobol_points_design(factors, n, 7)
         y = ishigami(X)
         start = time.perf_counter()
@@ -129,107 +130,22 @@ def ishigami_bench() -> None:
         t_new = time.perf_counter() - start
         err_old = np.max(np.abs(np.array(_indices_of(old, factors)) - exact))
         err_new = np.max(np.abs(np.array(new.sobol()) - exact))
-        print(f"| {n} | old: Hermite least squares, degree <= 3 | {r2(old(test)):.4f} | "
-              f"{t_old:.3f} | {err_old:.3f} (Saltelli on it) |")
-        print(f"| {n} | sparse (OpenTURNS LARS), degree {new.degree}, "
-              f"{len(new.coefficients)} terms | {r2(new.predict(test)):.6f} | {t_new:.3f} | "
-              f"{err_new:.4f} (coefficients) |")
-    print()
-    print(*_common.machine_lines(), sep="\n")
-
-
-# ---------------------------------------------------------------- pce vs Saltelli
-def _rows(store: Path) -> pd.DataFrame:
-    results = store / "results.parquet"
-    if results.is_file():
-        frame = pd.read_parquet(results)
-    else:  # an unfinished study: its streamed parts
-        frame = pd.concat([pd.read_parquet(p) for p in sorted((store / "parts").glob("*.parquet"))])
-    return frame.drop_duplicates("sample_index", keep="last").sort_values("sample_index")
-
-
-def _refit(pce_store: Path, design: str) -> pd.DataFrame:
-    """The expansion's S1/ST (no intervals) of every metric of the study file and the
-    extra outputs, fitted to the store's rows over the study file's factors as the
-    estimator fits them."""
-    import hammerstudy as hs
-    from hammerstudy.study.chaos import fit_chaos
-    from hammerstudy.study.chaos_sobol import marginals_of
-    from hammerstudy.study.design import problem_from_factors
-    from hammerstudy.study.study_file import design_factors, load_study_file
-
-    study_file = load_study_file(design)
-    factors = design_factors(study_file, hs.default_case(list(study_file.overrides)))
-    problem = problem_from_factors(factors)
-    rows = _rows(pce_store)
-    X = rows[[f"cfg.{f.name}" for f in factors]].to_numpy(dtype=float)
-    X = np.column_stack([np.log10(X[:, i]) if f.scale == "log" else X[:, i]
-                         for i, f in enumerate(factors)])
-    records = []
-    for m in (*study_file.outputs, "blow_energy_j", "impact_power_w"):
-        y = rows[m].to_numpy(dtype=float)
-        ok = np.isfinite(y)
-        first, total = fit_chaos(X[ok], y[ok], marginals_of(problem)).sobol()
-        for f, s1, st in zip(factors, first, total, strict=True):
-            records.append({"metric": m, "factor": f.name, "S1": s1, "ST": st,
-                            "ST_low": np.nan, "ST_high": np.nan})
-    return pd.DataFrame(records).set_index(["metric", "factor"])
-
-
-def compare(pce_store: Path, saltelli_store: Path, n: int, seed: int, design: str,
-            refit: bool = False) -> None:
-    from hammerstudy.study.sensitivity import analyze_sobol
-    from hammerstudy.study.study_file import load_study_file
-
-    if (pce_store / "sobol_indices.csv").is_file() and not refit:
-        pce = pd.read_csv(pce_store / "sobol_indices.csv")
-        pce = pce[pce["rows"] == "all"].set_index(["metric", "factor"])
-    else:  # a store whose report is not written yet: the expansions' point estimates
-        pce = _refit(pce_store, design)
-    # the Saltelli design's columns come in the study file's order
-    names = list(load_study_file(design).factors)
-    rows = _rows(saltelli_store)
-    need = n * (len(names) + 2)
-    if (rows["sample_index"].to_numpy()[:need] != np.arange(need)).any() or len(rows) < need:
-        raise SystemExit(f"{saltelli_store}: fewer than the {need} first rows of N = {n}")
-    rows = rows.iloc[:need]
-    problem = {"num_vars": len(names), "names": names, "bounds": [[0.0, 1.0]] * len(names),
-               "calc_second_order": False}
-    metrics = list(dict.fromkeys(pce.index.get_level_values("metric")))
-    values = {m: rows[m].to_numpy(dtype=float) for m in metrics if m in rows}
-    start = time.perf_counter()
-    salt = analyze_sobol(problem, values, num_resamples=1000, seed=seed, impute=None)
-    print(f"# pce store {pce_store.name} ({len(_rows(pce_store))} runs, "
-          f"wall {_rows(pce_store)['wall_time_s'].sum():.0f} run-s) vs Saltelli N = {n} "
-          f"({need} runs, wall {rows['wall_time_s'].sum():.0f} run-s; analysis "
-          f"{time.perf_counter() - start:.1f} s); load average {_common.load_average()}")
-    for m in metrics:
-        if m not in salt:
-            continue
-        s = salt[m].table
-        p = pce.loc[m]
-        inside = []
-        print(f"\n## {m}{' (target metric)' if m in TARGET_METRICS else ''}\n")
-        print("| factor | ST pce [CI] | ST Saltelli ± CI | within CI + 0.05 |")
-        print("|---|---|---|---|")
-        for f in s.sort_values("ST", ascending=False).index:
-            ok = abs(p.loc[f, "ST"] - s.loc[f, "ST"]) <= s.loc[f, "ST_conf"] + TOLERANCE
-            inside.append(ok)
-            print(f"| {f} | {p.loc[f, 'ST']:.3f} [{p.loc[f, 'ST_low']:.3f}, "
-                  f"{p.loc[f, 'ST_high']:.3f}] | {s.loc[f, 'ST']:.3f} ± "
-                  f"{s.loc[f, 'ST_conf']:.3f} | {'yes' if ok else 'NO'} |")
-        top_p = list(p.sort_values("ST", ascending=False).index[:3])
-        top_s = list(s.sort_values("ST", ascending=False).index[:3])
-        print(f"\nall within: {all(inside)}; top three pce {top_p}, Saltelli {top_s}: "
-              f"{'same set' if set(top_p) == set(top_s) else 'DIFFER'}"
-              f"{', same order' if top_p == top_s else ''}")
+        rows.append([str(n), "old: Hermite least squares, degree <= 3", f"{r2(old(test)):.4f}",
+                     f"{t_old:.3f}", f"{err_old:.3f} (Saltelli on it)"])
+        rows.append([str(n), f"sparse (OpenTURNS LARS), degree {new.degree}, "
+                     f"{len(new.coefficients)} terms", f"{r2(new.predict(test)):.6f}",
+                     f"{t_new:.3f}", f"{err_new:.4f} (coefficients)"])
+    _common.table(["points", "expansion", f"R² ({test_points} fresh points)", "fit time [s]",
+                   "max |index - exact|"], rows)
     print()
     print(*_common.machine_lines(), sep="\n")
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    sub = parser.add_subparsers(dest="what", required=True)
+    parser.add_argument("--smoke", action="store_true",
+                        help="seconds: the Ishigami comparison from 32 points only")
+    sub = parser.add_subparsers(dest="what")
     sub.add_parser("ishigami")
     c = sub.add_parser("compare")
     c.add_argument("--pce", type=Path, required=True, help="a study.estimator=pce store")
@@ -241,7 +157,11 @@ def main() -> None:
                    help="fit the expansions again (point estimates) instead of reading the "
                         "report's sobol_indices.csv")
     args = parser.parse_args()
-    if args.what == "ishigami":
+    if args.smoke:
+        ishigami_bench(sizes=(32,), test_points=512)
+    elif args.what is None:
+        parser.error("say what to run: ishigami or compare (or --smoke)")
+    elif args.what == "ishigami":
         ishigami_bench()
     else:
         compare(args.pce, args.saltelli, args.n, args.seed, args.design, args.refit)
