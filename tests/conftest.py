@@ -6,6 +6,7 @@ import contextlib
 import importlib
 import io
 import shutil
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -123,3 +124,17 @@ def wait_for(proc, ready, what: str, timeout: float = 120.0) -> None:
                         f"{proc.stderr.read()}")
         assert time.monotonic() < deadline, f"no {what} within {timeout:g} s"
         time.sleep(0.05)
+
+
+@pytest.fixture(autouse=True)
+def _ctrl_c_reaches_the_studies_a_test_starts():
+    """A study started by a test must take Ctrl-C as it would from a terminal. A suite
+    started with SIGINT ignored (a background job of a non-interactive shell, ``nohup``,
+    or a library that left it so in a test process) passes that on through ``exec``, and
+    the study then rightly leaves it ignored: the Ctrl-C tests' studies ran to their end
+    (exit 0, nothing on stderr) while their SIGTERM twin passed. Each test starts with
+    Python's own handler, which ``exec`` resets to the default (checked: the Ctrl-C test
+    under ``trap '' INT`` fails without this and passes with it)."""
+    if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield

@@ -56,7 +56,12 @@ def test_a_seal_leak_makes_the_sealed_orbit_unique_from_every_start_and_toleranc
     assert loose.metrics["attractor_count"] == 1.0
     assert {s["regime"] for s in loose.starts} == {"sealed"}
     assert {s["orbit"] for s in loose.starts} == {"periodic"}
-    tight = _run(*SLOW, leak, THREE_STARTS, "sim.rtol=1e-8", "sim.orbit_tolerance=1e-5")
+    # The sealed orbit contracts slowly (|mu| 0.9-0.97: the trapped air drifts to its
+    # balance), so at rtol 1e-8 a start can spend the default 8 s settling budget before
+    # its shooting closes (measured: the spin-up start closes after 10.3 s); the test is
+    # about one orbit from every start, so it gives them the time.
+    tight = _run(*SLOW, leak, THREE_STARTS, "sim.rtol=1e-8", "sim.orbit_tolerance=1e-5",
+                 "sim.max_settle_s=30")
     assert tight.metrics["attractor_count"] == 1.0
     assert tight.orbit == "periodic" and tight.period_revs == loose.period_revs
     for metric in ("handle_acc_hw_rms_m_s2", "cutting_force_peak_n", "p_uc_max_pa",
