@@ -42,6 +42,7 @@ from .study.store import (
     RESULTS_FILE,
     RunStore,
     StoreError,
+    VARIANT_COLUMN,
     combine,
     read_metadata,
     read_parquet_file,
@@ -141,6 +142,6 @@ def config_columns(df: pd.DataFrame, group: str | None = None) -> list[str]:
 
 def metric_columns(df: pd.DataFrame) -> list[str]:
     """The metric columns: every column that is not a core, group, config, ``stat.``
-    or ``info.`` column."""
+    or ``info.`` column, nor a comparison study's variant name."""
     return [c for c in df.columns
-            if c not in CORE_COLUMNS and "." not in c and "[" not in c]
+            if c not in CORE_COLUMNS and c != VARIANT_COLUMN and "." not in c and "[" not in c]

@@ -38,7 +38,10 @@ def _files() -> dict[Path, int]:
     for top in OUTPUTS:
         if top.is_dir():
             for path in top.rglob("*"):
-                if path.is_file() and "__pycache__" not in path.parts:
+                # caches aside: outputs/.cache holds the continuation cache, which the
+                # tests running beside these in the other process write to as well
+                if path.is_file() and "__pycache__" not in path.parts \
+                        and ".cache" not in path.parts:
                     out[path] = path.stat().st_mtime_ns
     return out
 

@@ -515,3 +515,24 @@ def test_export_shows_progress_when_asked(tree, tmp_path, monkeypatch, capsys):
     err = capsys.readouterr().err
     assert "export to MLflow" in err and "4/4" in err
     assert summary.experiments["bar"]["new"] == 4
+
+
+def test_a_comparison_rows_variant_is_a_tag_not_a_metric():
+    """study=compare stores each row's variant name (text): it is not a metric (the
+    MLflow export took it for one and ended in a traceback: 'could not convert string to
+    float: bare hand'), and the export tags the run with it."""
+    from hammerstudy.app.runs import _row_payload
+    from hammerstudy.results import metric_columns
+
+    row = pd.Series({"status": "ok", "study_id": "compare-glove_push-1", "run_id": "r1",
+                     "sample_index": 3, "finished_at": None, "regime": "working",
+                     "orbit": "periodic", "variant": "bare hand",
+                     "handle_acc_hw_rms_m_s2": 7.4})
+    frame = row.to_frame().T
+    assert "variant" not in metric_columns(frame)
+    assert "handle_acc_hw_rms_m_s2" in metric_columns(frame)
+    store = SimpleNamespace(provenance={}, path=Path("."), kind="compare")
+    columns = {"config": [], "metrics": metric_columns(frame), "groups": []}
+    _, metrics, tags = _row_payload(store, row, columns)
+    assert metrics == {"handle_acc_hw_rms_m_s2": 7.4}
+    assert tags["variant"] == "bare hand"

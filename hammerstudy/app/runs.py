@@ -532,7 +532,7 @@ def _row_payload(store: Store, row: pd.Series, columns: dict[str, list[str]]):
         "store": str(store.path.resolve()),
         "kind": store.kind,
     }
-    optional = ["regime", "orbit", "overrides"]
+    optional = ["regime", "orbit", "overrides", "variant"]  # variant: study=compare
     if row["status"] == "failed":
         optional += ["error", "error_kind"]
     for name in optional:
